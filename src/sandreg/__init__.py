@@ -1,0 +1,34 @@
+"""sandreg: multi-goal path planning on 2D occupancy maps with S&Reg.
+
+Quick start::
+
+    from sandreg import load_scenario, plan_tour
+    sc = load_scenario("complex")
+    result = plan_tour(sc.map, sc.goals, planner="oracle")
+    print(result.order, result.cost)
+"""
+
+__version__ = "0.1.0"
+
+from sandreg.errors import GoalError, MapError, SandregError
+from sandreg.maps import OccupancyMap, WorldFrame, load_map
+from sandreg.planners import TourResult, get_planner, list_planners, plan_tour
+from sandreg.scenarios import list_scenarios, load_scenario
+from sandreg.tsp import solve_tour
+
+__all__ = [
+    "GoalError",
+    "MapError",
+    "OccupancyMap",
+    "SandregError",
+    "TourResult",
+    "WorldFrame",
+    "__version__",
+    "get_planner",
+    "list_planners",
+    "list_scenarios",
+    "load_map",
+    "load_scenario",
+    "plan_tour",
+    "solve_tour",
+]

@@ -1,0 +1,56 @@
+"""The ``sandreg`` command line: one sub-command per module in :mod:`sandreg.cli`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from sandreg import __version__
+from sandreg.errors import SandregError
+
+# sub-command name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``
+COMMANDS = {
+    "plan": "sandreg.cli.plan",
+    "scenarios": "sandreg.cli.scenarios",
+}
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sandreg", description="Multi-goal path planning on 2D occupancy maps (S&Reg)."
+    )
+    parser.add_argument("--version", action="version", version=f"sandreg {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args._run(args))
+    except SandregError as exc:
+        print(f"sandreg {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,207 @@
+"""Reading and writing occupancy maps.
+
+Formats, chosen by the file's suffix:
+
+* images ``.png .jpg .jpeg .bmp .gif .tif .tiff .pgm`` — dark = obstacle: a pixel is occupied
+  when its grey level is below ``threshold`` (0-255, default 128).  Mid-grey JPEG ringing near
+  edges is thereby decided by the nearer of black and white; pass ``threshold`` to change it.
+* ``.npy`` — a 2-D array; nonzero (or True) = occupied.
+* ``.yaml`` / ``.yml`` — a ROS ``map_server`` map: ``image``, ``resolution``, ``origin``,
+  ``negate``, ``occupied_thresh``, ``free_thresh`` are honoured; cells between the two
+  thresholds are *unknown* and count as occupied unless ``unknown_occupied=False``.
+* ``.map`` — a MovingAI benchmark grid: ``.``, ``G`` and ``S`` are free, anything else occupied.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from PIL import Image, UnidentifiedImageError
+
+from sandreg._atomic import atomic_path, check_writable
+from sandreg.errors import MapError
+from sandreg.maps.occupancy import OccupancyMap, WorldFrame
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".pgm")
+
+
+def _read_grey(path: Path) -> NDArray[np.uint8]:
+    try:
+        with Image.open(path) as im:
+            im.load()
+            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+                im = im.convert("RGBA")
+                bg = Image.new("RGBA", im.size, (255, 255, 255, 255))
+                im = Image.alpha_composite(bg, im)
+            return np.asarray(im.convert("L"), dtype=np.uint8)
+    except FileNotFoundError:
+        raise MapError(f"map file not found: {path}") from None
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise MapError(f"cannot read map image {path}: {exc}") from None
+
+
+def load_image(path: str | os.PathLike[str], *, threshold: int = 128) -> OccupancyMap:
+    """Load an image map: grey level < ``threshold`` is occupied."""
+    p = Path(path)
+    if not 0 < threshold <= 255:
+        raise ValueError(f"threshold must be in 1..255, got {threshold}")
+    grey = _read_grey(p)
+    return OccupancyMap(grey < threshold, name=p.stem)
+
+
+def load_npy(path: str | os.PathLike[str]) -> OccupancyMap:
+    """Load a ``.npy`` array; nonzero = occupied."""
+    p = Path(path)
+    try:
+        arr = np.load(p, allow_pickle=False)
+    except FileNotFoundError:
+        raise MapError(f"map file not found: {p}") from None
+    except (ValueError, OSError, EOFError) as exc:
+        raise MapError(f"cannot read map array {p}: {exc}") from None
+    if arr.ndim != 2 or arr.size == 0:
+        raise MapError(f"map array {p} must be 2-D and non-empty, got shape {arr.shape}")
+    if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
+        raise MapError(f"map array {p} has non-numeric dtype {arr.dtype}")
+    return OccupancyMap(arr != 0, name=p.stem)
+
+
+def load_ros_yaml(path: str | os.PathLike[str], *, unknown_occupied: bool = True) -> OccupancyMap:
+    """Load a ROS ``map_server`` YAML + image pair."""
+    p = Path(path)
+    try:
+        meta = yaml.safe_load(p.read_text())
+    except FileNotFoundError:
+        raise MapError(f"map file not found: {p}") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise MapError(f"cannot read map YAML {p}: {exc}") from None
+    if not isinstance(meta, dict):
+        raise MapError(f"map YAML {p} is not a mapping")
+    missing = [k for k in ("image", "resolution", "origin") if k not in meta]
+    if missing:
+        raise MapError(f"map YAML {p} lacks required key(s): {', '.join(missing)}")
+    try:
+        resolution = float(meta["resolution"])
+        origin = [float(v) for v in meta["origin"]]
+        negate = int(meta.get("negate", 0))
+        occ_t = float(meta.get("occupied_thresh", 0.65))
+        free_t = float(meta.get("free_thresh", 0.196))
+    except (TypeError, ValueError) as exc:
+        raise MapError(f"map YAML {p} has a malformed value: {exc}") from None
+    if len(origin) == 2:
+        origin.append(0.0)
+    if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
+        raise MapError(f"map YAML {p}: origin must be [x, y, yaw], got {meta['origin']}")
+    if not (resolution > 0 and math.isfinite(resolution)):
+        raise MapError(f"map YAML {p}: resolution must be positive, got {meta['resolution']}")
+    if not 0 <= free_t <= occ_t <= 1:
+        raise MapError(
+            f"map YAML {p}: need 0 <= free_thresh <= occupied_thresh <= 1, got {free_t} and {occ_t}"
+        )
+    image_path = Path(str(meta["image"]))
+    if not image_path.is_absolute():
+        image_path = p.parent / image_path
+    grey = _read_grey(image_path).astype(np.float64)
+    # map_server: occupancy probability p = (255 - v) / 255, or v / 255 when negated.
+    prob = grey / 255.0 if negate else (255.0 - grey) / 255.0
+    occupied = prob > occ_t
+    free = prob < free_t
+    unknown = ~occupied & ~free
+    grid = occupied | unknown if unknown_occupied else occupied
+    frame = WorldFrame(
+        resolution=resolution, origin=(origin[0], origin[1], origin[2]), height=grid.shape[0]
+    )
+    return OccupancyMap(grid, frame=frame, name=p.stem)
+
+
+_MOVINGAI_FREE = frozenset(".GS")
+
+
+def load_movingai(path: str | os.PathLike[str]) -> OccupancyMap:
+    """Load a MovingAI ``.map`` file (``type``, ``height``, ``width``, ``map`` header)."""
+    p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except FileNotFoundError:
+        raise MapError(f"map file not found: {p}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MapError(f"cannot read MovingAI map {p}: {exc}") from None
+    header: dict[str, str] = {}
+    i = 0
+    while i < len(lines) and lines[i].strip().lower() != "map":
+        parts = lines[i].split()
+        if len(parts) == 2:
+            header[parts[0].lower()] = parts[1]
+        i += 1
+    try:
+        h, w = int(header["height"]), int(header["width"])
+    except (KeyError, ValueError):
+        raise MapError(f"MovingAI map {p} lacks a valid height/width header") from None
+    rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + h]]
+    if i >= len(lines) or len(rows) != h or any(len(r) < w for r in rows):
+        raise MapError(f"MovingAI map {p}: expected {h} rows of {w} cells after 'map'")
+    grid = np.array([[ch not in _MOVINGAI_FREE for ch in r[:w]] for r in rows], dtype=bool)
+    return OccupancyMap(grid, name=p.stem)
+
+
+_LOADERS: dict[str, Callable[..., OccupancyMap]] = {
+    **{s: load_image for s in IMAGE_SUFFIXES},
+    ".npy": load_npy,
+    ".yaml": load_ros_yaml,
+    ".yml": load_ros_yaml,
+    ".map": load_movingai,
+}
+
+
+def load_map(path: str | os.PathLike[str], **options: Any) -> OccupancyMap:
+    """Load a map, choosing the reader by suffix (see the module docstring).
+
+    Raises:
+        MapError: the file is missing, unreadable, corrupt or of an unknown format.
+    """
+    p = Path(path)
+    loader = _LOADERS.get(p.suffix.lower())
+    if loader is None:
+        raise MapError(
+            f"unknown map format {p.suffix!r} for {p}; known: {', '.join(sorted(_LOADERS))}"
+        )
+    if not p.exists():
+        raise MapError(f"map file not found: {p}")
+    return loader(p, **options)
+
+
+def save_png(m: OccupancyMap, path: str | os.PathLike[str]) -> None:
+    """Save as an 8-bit PNG: obstacles black (0), free white (255)."""
+    img = np.where(m.occupied, 0, 255).astype(np.uint8)
+    with atomic_path(path, suffix=".png") as tmp:
+        Image.fromarray(img).save(tmp, format="PNG")
+
+
+def save_ros_yaml(m: OccupancyMap, path: str | os.PathLike[str]) -> Path:
+    """Save as a ROS ``map_server`` pair: ``NAME.yaml`` and ``NAME.pgm`` beside it.
+
+    Returns the path of the image written.
+    """
+    yaml_path = check_writable(path)
+    pgm_path = yaml_path.with_suffix(".pgm")
+    frame = m.frame or WorldFrame(resolution=1.0, origin=(0.0, 0.0, 0.0), height=m.height)
+    meta = {
+        "image": pgm_path.name,
+        "resolution": frame.resolution,
+        "origin": [float(v) for v in frame.origin],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+        "mode": "trinary",
+    }
+    img = np.where(m.occupied, 0, 254).astype(np.uint8)
+    with atomic_path(pgm_path, suffix=".pgm") as tmp_img, atomic_path(yaml_path) as tmp_yaml:
+        Image.fromarray(img).save(tmp_img, format="PPM")
+        tmp_yaml.write_text(yaml.safe_dump(meta, sort_keys=False))
+    return pgm_path

@@ -1,0 +1,20 @@
+"""Multi-goal planners behind one interface, and their registry."""
+
+from sandreg.planners import oracle as _oracle  # noqa: F401  (registers "oracle")
+from sandreg.planners.api import plan_tour
+from sandreg.planners.base import (
+    MultiGoalPlanner,
+    TourResult,
+    get_planner,
+    list_planners,
+    register_planner,
+)
+
+__all__ = [
+    "MultiGoalPlanner",
+    "TourResult",
+    "get_planner",
+    "list_planners",
+    "plan_tour",
+    "register_planner",
+]

@@ -1,0 +1,101 @@
+"""Pictures of maps, goals, tours and regions (matplotlib, off-screen).
+
+Planners never plot; they return data, and these functions draw it.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sandreg._atomic import atomic_path
+from sandreg.maps.occupancy import OccupancyMap
+from sandreg.planners.base import TourResult
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
+    """Obstacles black, free white, in the pixel frame (origin top-left, y down)."""
+    h, w = occupancy.shape
+    ax.imshow(
+        np.where(occupancy.occupied, 0.0, 1.0),
+        cmap="gray",
+        vmin=0,
+        vmax=1,
+        extent=(0, w, h, 0),
+        interpolation="nearest",
+    )
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def draw_region(
+    ax: Any, region: NDArray[np.float64], shape: tuple[int, int], alpha: float = 0.5
+) -> None:
+    """Overlay a probability map (values 0..1) in red."""
+    h, w = shape
+    rgba = np.zeros((*region.shape, 4))
+    rgba[..., 0] = 0.8
+    rgba[..., 3] = np.clip(region, 0, 1) * alpha
+    ax.imshow(rgba, extent=(0, w, h, 0), interpolation="nearest")
+
+
+def draw_goals(ax: Any, goals: NDArray[np.float64], order: list[int] | None = None) -> None:
+    ax.scatter(goals[:, 0], goals[:, 1], s=70, c="tab:red", edgecolors="white", zorder=5)
+    for k, (x, y) in enumerate(goals):
+        ax.annotate(
+            str(k),
+            (x, y),
+            xytext=(4, -4),
+            textcoords="offset points",
+            fontsize=9,
+            color="tab:blue",
+            weight="bold",
+            zorder=6,
+        )
+
+
+def draw_tour(ax: Any, result: TourResult) -> None:
+    if len(result.path):
+        ax.plot(result.path[:, 0], result.path[:, 1], "-", color="tab:orange", lw=1.8, zorder=4)
+
+
+def save_tour_image(
+    occupancy: OccupancyMap,
+    result: TourResult,
+    path: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+    dpi: int = 150,
+) -> None:
+    """Write a PNG of the map, the numbered goals and the closed path (atomically)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 6 * occupancy.height / occupancy.width))
+    try:
+        draw_map(ax, occupancy)
+        for region in result.extras.get("regions", []):
+            draw_region(ax, region, occupancy.shape)
+        draw_tour(ax, result)
+        draw_goals(ax, result.goals)
+        if title is None:
+            status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
+            title = f"{result.planner}: {status}, order {'-'.join(map(str, result.order))}"
+        ax.set_title(title, fontsize=8)
+        fig.tight_layout()
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)

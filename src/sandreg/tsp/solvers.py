@@ -1,0 +1,203 @@
+"""Closed tours over a weight matrix, behind one function: :func:`solve_tour`.
+
+Methods (see :func:`list_tour_methods`):
+
+* ``lkh`` — Lin-Kernighan-Helsgaun through ``elkai`` (the paper's solver, the default).
+  LKH is free for academic and non-commercial use only.
+* ``exact`` — Held-Karp dynamic programming, optimal, for at most 13 goals.
+* ``fast-tsp`` — the MIT-licensed ``fast-tsp`` local search (exact up to 20 nodes; it takes
+  16-bit weights, so lengths are resolved to about 1/4 of 65535 of the longest edge).
+
+All return a closed tour that starts and ends at goal 0.  The matrix is symmetrised
+(``(W + W.T) / 2``) first: the paper's problem is a symmetric TSP, and ``elkai`` would
+otherwise silently switch to its far slower asymmetric solver.  ``inf`` (or NaN) marks a
+missing edge; tours avoid missing edges whenever they can.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sandreg.errors import RegistryError
+
+MAX_EXACT_GOALS = 13
+# LKH multiplies every weight by its PRECISION (100) into a C int: keep entries near 1e7.
+_LKH_MAX_ENTRY = 10_000_000
+
+
+@dataclass(frozen=True)
+class Tour:
+    """A closed tour: ``order[0] == order[-1] == 0``; ``cost`` from the original weights."""
+
+    order: list[int]
+    cost: float
+    method: str
+
+
+TourSolver = Callable[[NDArray[np.float64]], list[int]]
+_METHODS: dict[str, TourSolver] = {}
+
+
+def register_tour_method(name: str) -> Callable[[TourSolver], TourSolver]:
+    def deco(fn: TourSolver) -> TourSolver:
+        _METHODS[name] = fn
+        return fn
+
+    return deco
+
+
+def list_tour_methods() -> list[str]:
+    return sorted(_METHODS)
+
+
+def _prepare(weights: ArrayLike) -> NDArray[np.float64]:
+    w = np.array(weights, dtype=np.float64)
+    if w.ndim != 2 or w.shape[0] != w.shape[1]:
+        raise ValueError(f"weights must be a square (M, M) matrix, got shape {w.shape}")
+    if w.shape[0] < 2:
+        raise ValueError(f"a tour needs at least 2 goals, got {w.shape[0]}")
+    w = np.where(np.isnan(w), np.inf, w)
+    if np.any(w < 0):
+        raise ValueError("weights must be non-negative")
+    w = 0.5 * (w + w.T)
+    np.fill_diagonal(w, 0.0)
+    return w
+
+
+def _integer_matrix(
+    w: NDArray[np.float64], *, max_entry: int | None = None, max_scale: float = 1000.0
+) -> NDArray[np.int64]:
+    """Scale to integers (about 1000 units per pixel) for the integer solvers.
+
+    By default a missing edge costs more than any tour of finite edges, and no entry exceeds
+    ``_LKH_MAX_ENTRY`` (LKH scales weights by 100 internally; larger ones overflow).
+    With ``max_entry`` (fast-tsp takes 16-bit weights) a missing edge costs
+    ``max_entry`` and the longest finite edge a quarter of it.
+    """
+    m = len(w)
+    finite = np.isfinite(w)
+    max_finite = max(float(w[finite].max()) if finite.any() else 1.0, 1e-9)
+    if max_entry is None:
+        missing = _LKH_MAX_ENTRY
+        scale = min(max_scale, (missing - 1) / ((m + 1) * max_finite))
+    else:
+        missing = max_entry
+        scale = min(max_scale, (max_entry // 4) / max_finite)
+    out = np.where(finite, np.rint(w * scale), missing).astype(np.int64)
+    np.fill_diagonal(out, 0)
+    return out
+
+
+def tour_cost(weights: ArrayLike, order: list[int]) -> float:
+    """Sum of ``weights[order[k], order[k+1]]`` along a closed order (symmetrised weights)."""
+    w = _prepare(weights)
+    return float(sum(w[a, b] for a, b in itertools.pairwise(order)))
+
+
+def _canonical(cycle: list[int]) -> list[int]:
+    """Rotate a cycle to start at 0, close it, and orient it so that order[1] < order[-2]."""
+    cyc = [int(v) for v in cycle]
+    if len(cyc) > 1 and cyc[0] == cyc[-1]:
+        cyc = cyc[:-1]
+    k = cyc.index(0)
+    cyc = cyc[k:] + cyc[:k]
+    if len(cyc) > 2 and cyc[1] > cyc[-1]:
+        cyc = [0, *cyc[1:][::-1]]
+    return [*cyc, 0]
+
+
+@register_tour_method("lkh")
+def _solve_lkh(w: NDArray[np.float64]) -> list[int]:
+    import elkai
+
+    m = len(w)
+    if m <= 3:
+        return list(range(m))
+    # elkai accepts only Python ints/floats, rounds to integers, and needs n >= 3.
+    matrix = _integer_matrix(w).tolist()
+    return list(elkai.DistanceMatrix(matrix).solve_tsp(runs=10))
+
+
+@register_tour_method("fast-tsp")
+def _solve_fast_tsp(w: NDArray[np.float64]) -> list[int]:
+    import fast_tsp
+
+    m = len(w)
+    if m <= 3:
+        return list(range(m))
+    matrix = _integer_matrix(w, max_entry=65535).tolist()
+    return list(fast_tsp.find_tour(matrix, duration_seconds=0.2, stop_when_converged=True))
+
+
+@register_tour_method("exact")
+def _solve_exact(w: NDArray[np.float64]) -> list[int]:
+    """Held-Karp over subsets of goals 1..M-1 (vectorised over subsets)."""
+    m = len(w)
+    if m > MAX_EXACT_GOALS:
+        raise ValueError(f"the exact solver handles at most {MAX_EXACT_GOALS} goals, got {m}")
+    if m <= 3:
+        return list(range(m))
+    n = m - 1  # cities 1..m-1 are bits 0..n-1
+    big = np.where(np.isfinite(w), w, 1e18)
+    full = 1 << n
+    cost = np.full((full, n), np.inf)
+    parent = np.full((full, n), -1, dtype=np.int64)
+    for j in range(n):
+        cost[1 << j, j] = big[0, j + 1]
+    masks = np.arange(full)
+    popcount = np.array([bin(s).count("1") for s in range(full)])
+    for size in range(2, n + 1):
+        subset = masks[popcount == size]
+        for j in range(n):
+            has_j = subset[(subset >> j) & 1 == 1]
+            prev = has_j ^ (1 << j)
+            # cost[prev, k] + big[k+1, j+1] for every k in prev
+            cand = cost[prev] + big[1:, j + 1][None, :]
+            cand[:, j] = np.inf
+            best = np.argmin(cand, axis=1)
+            cost[has_j, j] = cand[np.arange(len(has_j)), best]
+            parent[has_j, j] = best
+    final = cost[full - 1] + big[1:, 0]
+    j = int(np.argmin(final))
+    order = []
+    s = full - 1
+    while j >= 0:
+        order.append(j + 1)
+        pj = int(parent[s, j])
+        s ^= 1 << j
+        j = pj
+    return [0, *order[::-1]]
+
+
+def solve_tour(weights: ArrayLike, method: str = "lkh") -> Tour:
+    """Solve the closed tour over an ``(M, M)`` weight matrix, starting at goal 0.
+
+    Args:
+        weights: non-negative weights; ``inf`` marks a missing edge.  Symmetrised first.
+        method: one of :func:`list_tour_methods`.
+
+    Returns:
+        A :class:`Tour` whose ``order`` starts and ends at 0 and visits every goal once.
+
+    Example:
+        >>> solve_tour([[0, 1, 2], [1, 0, 1], [2, 1, 0]]).order
+        [0, 1, 2, 0]
+    """
+    try:
+        solver = _METHODS[method]
+    except KeyError:
+        raise RegistryError(
+            f"unknown tour method {method!r}; choose from: {', '.join(list_tour_methods())}"
+        ) from None
+    w = _prepare(weights)
+    order = _canonical(solver(w))
+    if sorted(order[:-1]) != list(range(len(w))):  # pragma: no cover - solver contract
+        raise RuntimeError(f"tour solver {method!r} returned an invalid tour {order}")
+    return Tour(
+        order=order, cost=float(sum(w[a, b] for a, b in itertools.pairwise(order))), method=method
+    )

@@ -1,0 +1,175 @@
+"""End-to-end tests of ``sandreg plan`` through a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from independent import ShapelyChecker
+from sandreg.scenarios import load_scenario
+from sandreg.tsp import solve_tour
+
+
+def sandreg(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "sandreg", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def test_plan_complex_oracle_end_to_end(tmp_path) -> None:
+    out_json, out_png = tmp_path / "out.json", tmp_path / "out.png"
+    r = sandreg(
+        "plan",
+        "--scenario",
+        "complex",
+        "--planner",
+        "oracle",
+        "--json",
+        str(out_json),
+        "--image",
+        str(out_png),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out_json.read_text())
+    for key in (
+        "planner",
+        "seed",
+        "success",
+        "goals",
+        "order",
+        "path",
+        "cost",
+        "weights",
+        "timings",
+    ):
+        assert key in doc
+    sc = load_scenario("complex")
+    goals = np.array(doc["goals"])
+    np.testing.assert_allclose(goals, sc.goals)
+    path = np.array(doc["path"])
+    np.testing.assert_allclose(path[0], path[-1])
+    # the printed order is the JSON order, and the path visits the goals in that order
+    printed = next(line for line in r.stdout.splitlines() if line.startswith("order"))
+    assert [int(v) for v in printed.split()[1:]] == doc["order"]
+    hits = [
+        int(np.flatnonzero(np.all(np.isclose(goals, p), axis=1))[0])
+        for p in path
+        if np.any(np.all(np.isclose(goals, p), axis=1))
+    ]
+    dedup = [h for k, h in enumerate(hits) if k == 0 or h != hits[k - 1]]
+    assert dedup == doc["order"]
+    assert ShapelyChecker(sc.map.occupied).path_free(path)
+    seglen = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+    assert doc["cost"] == pytest.approx(seglen)
+    assert doc["cost"] == pytest.approx(solve_tour(np.array(doc["weights"]), "exact").cost)
+    assert out_png.stat().st_size > 10_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "out.png"]
+
+
+def test_plan_with_map_file_and_goals_file(tmp_path) -> None:
+    from sandreg.maps import OccupancyMap, save_ros_yaml
+    from sandreg.maps.occupancy import WorldFrame
+
+    grid = np.zeros((50, 80), bool)
+    grid[10:40, 30:35] = True
+    save_ros_yaml(
+        OccupancyMap(grid, frame=WorldFrame(0.1, (0.0, 0.0, 0.0), 50)), tmp_path / "m.yaml"
+    )
+    (tmp_path / "g.csv").write_text("x,y\n0.5,2.5\n7.5,2.5\n4.0,4.5\n")
+    r = sandreg(
+        "plan",
+        "--map",
+        str(tmp_path / "m.yaml"),
+        "--goals-file",
+        str(tmp_path / "g.csv"),
+        "--goals-frame",
+        "world",
+        "--robot-radius-m",
+        "0.2",
+        "--json",
+        str(tmp_path / "o.json"),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    np.testing.assert_allclose(doc["goals"][0], [5.0, 25.0])  # world (0.5, 2.5) -> pixels
+
+
+BAD_GOALS = [
+    ("10,10", "at least 2 goals"),
+    ("10,10;300,20", "goal 1 at (300, 20) is outside"),
+    ("10,10;10,10", "goal 1 at (10, 10) duplicates goal 0"),
+]
+
+
+@pytest.mark.parametrize(("goals", "message"), BAD_GOALS)
+def test_bad_goals_exit_2_and_write_nothing(tmp_path, goals, message) -> None:
+    r = sandreg(
+        "plan",
+        "--scenario",
+        "simple",
+        "--goals",
+        goals,
+        "--json",
+        str(tmp_path / "o.json"),
+        "--image",
+        str(tmp_path / "o.png"),
+    )
+    assert r.returncode == 2
+    assert message in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_goal_in_obstacle_and_unreachable(tmp_path) -> None:
+    grid = np.full((30, 30), 255, np.uint8)
+    grid[:, 15] = 0
+    grid[5:8, 3:6] = 0
+    from PIL import Image
+
+    Image.fromarray(grid).save(tmp_path / "m.png")
+    out = tmp_path / "out"
+    out.mkdir()
+    for goals, message in [
+        ("1.5,1.5;4.5,6.5", "goal 1 at (4.5, 6.5) is inside an obstacle"),
+        ("1.5,1.5;3.5,20;25.5,3.5", "goal 2 at (25.5, 3.5) is unreachable"),
+    ]:
+        r = sandreg(
+            "plan",
+            "--map",
+            str(tmp_path / "m.png"),
+            "--goals",
+            goals,
+            "--json",
+            str(out / "o.json"),
+            "--image",
+            str(out / "o.png"),
+        )
+        assert r.returncode == 2, r.stdout
+        assert message in r.stderr
+        assert list(out.iterdir()) == []
+
+
+def test_corrupt_map_and_bad_output(tmp_path) -> None:
+    (tmp_path / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    r = sandreg("plan", "--map", str(tmp_path / "broken.png"), "--goals", "1,1;2,2")
+    assert r.returncode == 2 and "broken.png" in r.stderr
+    r = sandreg("plan", "--scenario", "simple", "--json", str(tmp_path / "nodir" / "o.json"))
+    assert r.returncode == 2 and "does not exist" in r.stderr
+    r = sandreg("plan", "--scenario", "nope")
+    assert r.returncode == 2 and "choose from" in r.stderr
+    r = sandreg("plan", "--scenario", "simple", "--planner", "nope")
+    assert r.returncode == 2 and "choose from" in r.stderr
+
+
+def test_scenarios_command() -> None:
+    r = sandreg("scenarios")
+    assert r.returncode == 0
+    names = [line.split()[0] for line in r.stdout.splitlines()]
+    assert names == ["complex", "complex-24", "simple"]

@@ -1,0 +1,135 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from sandreg.errors import MapError
+from sandreg.maps import load_map, save_png, save_ros_yaml
+from sandreg.maps.occupancy import OccupancyMap
+
+
+@pytest.fixture
+def grid() -> np.ndarray:
+    g = np.zeros((40, 60), bool)
+    g[5:15, 10:30] = True
+    g[25:35, 40:55] = True
+    return g
+
+
+def test_png_round_trip(tmp_path, grid) -> None:
+    save_png(OccupancyMap(grid), tmp_path / "m.png")
+    assert np.array_equal(load_map(tmp_path / "m.png").occupied, grid)
+    assert not list(tmp_path.glob(".*"))  # no temporary files left behind
+
+
+@pytest.mark.parametrize("suffix", [".bmp", ".jpg"])
+def test_other_images(tmp_path, grid, suffix) -> None:
+    img = Image.fromarray(np.where(grid, 0, 255).astype(np.uint8))
+    if suffix == ".jpg":
+        img = img.convert("RGB")
+        img.save(tmp_path / f"m{suffix}", quality=60)  # strong compression artefacts
+        grey = np.asarray(Image.open(tmp_path / f"m{suffix}").convert("L"))
+        assert ((grey > 5) & (grey < 250)).sum() > 50  # artefacts really are there
+    else:
+        img.save(tmp_path / f"m{suffix}")
+    assert np.array_equal(load_map(tmp_path / f"m{suffix}").occupied, grid)
+
+
+def test_threshold_and_alpha(tmp_path) -> None:
+    grey = np.full((4, 4), 255, np.uint8)
+    grey[0, 0] = 100
+    grey[1, 1] = 200
+    Image.fromarray(grey).save(tmp_path / "g.png")
+    assert load_map(tmp_path / "g.png").occupied.sum() == 1
+    assert load_map(tmp_path / "g.png", threshold=210).occupied.sum() == 2
+    rgba = np.zeros((4, 4, 4), np.uint8)  # fully transparent: composited onto white = free
+    Image.fromarray(rgba, "RGBA").save(tmp_path / "a.png")
+    assert load_map(tmp_path / "a.png").occupied.sum() == 0
+
+
+def test_npy(tmp_path, grid) -> None:
+    np.save(tmp_path / "m.npy", grid.astype(np.uint8) * 100)
+    assert np.array_equal(load_map(tmp_path / "m.npy").occupied, grid)
+    np.save(tmp_path / "bad.npy", np.zeros((2, 2, 2)))
+    with pytest.raises(MapError, match=r"bad\.npy.*2-D"):
+        load_map(tmp_path / "bad.npy")
+
+
+def test_ros_yaml_round_trip_and_world_frame(tmp_path, grid) -> None:
+    from sandreg.maps import WorldFrame
+
+    frame = WorldFrame(resolution=0.05, origin=(-1.0, 2.0, 0.0), height=grid.shape[0])
+    save_ros_yaml(OccupancyMap(grid, frame=frame), tmp_path / "m.yaml")
+    m = load_map(tmp_path / "m.yaml")
+    assert np.array_equal(m.occupied, grid)
+    assert m.frame is not None and m.frame.resolution == 0.05
+    # the lower-left image corner is the origin; pixel y grows downwards
+    np.testing.assert_allclose(m.frame.pixel_to_world([(0, 40)]), [[-1.0, 2.0]])
+    np.testing.assert_allclose(m.frame.pixel_to_world([(60, 0)]), [[2.0, 4.0]])
+    pts = np.array([[3.5, 7.25], [59.0, 1.0]])
+    np.testing.assert_allclose(m.frame.world_to_pixel(m.frame.pixel_to_world(pts)), pts)
+
+
+def test_ros_yaml_thresholds_negate_and_unknown(tmp_path) -> None:
+    values = np.array([[0, 100, 128, 200, 254]], np.uint8)
+    Image.fromarray(values).save(tmp_path / "m.pgm")
+    meta = {
+        "image": "m.pgm",
+        "resolution": 0.1,
+        "origin": [0, 0, 0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    }
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
+    # p = (255 - v) / 255: 1.0 occ, 0.61 unknown, 0.50 unknown, 0.22 unknown, 0.004 free
+    assert load_map(tmp_path / "m.yaml").occupied.tolist() == [[True, True, True, True, False]]
+    assert load_map(tmp_path / "m.yaml", unknown_occupied=False).occupied.tolist() == [
+        [True, False, False, False, False]
+    ]
+    meta["negate"] = 1  # p = v / 255
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
+    assert load_map(tmp_path / "m.yaml", unknown_occupied=False).occupied.tolist() == [
+        [False, False, False, True, True]
+    ]
+
+
+def test_rotated_world_frame() -> None:
+    from sandreg.maps import WorldFrame
+
+    f = WorldFrame(resolution=0.5, origin=(1.0, 1.0, np.pi / 2), height=10)
+    np.testing.assert_allclose(f.pixel_to_world([(2.0, 10.0)]), [[1.0, 2.0]], atol=1e-12)
+    pts = np.array([[1.0, 2.0], [7.5, 3.25]])
+    np.testing.assert_allclose(f.world_to_pixel(f.pixel_to_world(pts)), pts)
+
+
+def test_movingai(tmp_path) -> None:
+    (tmp_path / "m.map").write_text("type octile\nheight 3\nwidth 4\nmap\n.@..\n..T.\nGS.W\n")
+    m = load_map(tmp_path / "m.map")
+    assert m.occupied.astype(int).tolist() == [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    (tmp_path / "short.map").write_text("type octile\nheight 3\nwidth 4\nmap\n....\n")
+    with pytest.raises(MapError, match="short.map"):
+        load_map(tmp_path / "short.map")
+
+
+@pytest.mark.parametrize(
+    ("name", "content"),
+    [
+        ("corrupt.png", b"\x89PNG\r\n\x1a\nnot really"),
+        ("corrupt.jpg", b"garbage"),
+        ("bad.yaml", b"image: [unclosed"),
+        ("noimg.yaml", b"resolution: 0.1\norigin: [0, 0, 0]\n"),
+        ("m.txt", b"hello"),
+    ],
+)
+def test_corrupt_files_name_the_file(tmp_path, name, content) -> None:
+    (tmp_path / name).write_bytes(content)
+    with pytest.raises(MapError, match=name.replace(".", r"\.")):
+        load_map(tmp_path / name)
+
+
+def test_missing_file(tmp_path) -> None:
+    with pytest.raises(MapError, match="not found"):
+        load_map(tmp_path / "nope.png")
