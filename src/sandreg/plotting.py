@@ -99,3 +99,50 @@ def save_tour_image(
             fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
+
+
+def save_sample_grid(samples: list[Any], path: str | os.PathLike[str], *,
+                     predictions: list[NDArray[np.float64]] | None = None,
+                     columns: int = 8, dpi: int = 110) -> None:
+    """Paper Fig. 6: inputs (a), labelled regions (b) and, if given, predicted regions (c).
+
+    Each sample takes one column block: its RGB input above its label (and prediction).
+    """
+    plt = _pyplot()
+    rows_per = 2 if predictions is None else 3
+    n = len(samples)
+    cols = min(columns, n)
+    blocks = (n + cols - 1) // cols
+    fig, axs = plt.subplots(blocks * rows_per, cols, figsize=(1.6 * cols, 1.6 * blocks * rows_per),
+                            squeeze=False)
+    for ax in axs.ravel():
+        ax.axis("off")
+    for k, s in enumerate(samples):
+        b, c = divmod(k, cols)
+        axs[b * rows_per, c].imshow(np.moveaxis(s.image(), 0, -1), interpolation="nearest")
+        axs[b * rows_per, c].set_title(f"{s.family} {s.length:.0f}px", fontsize=6)
+        axs[b * rows_per + 1, c].imshow(s.region, cmap="gray", interpolation="nearest")
+        if predictions is not None:
+            axs[b * rows_per + 2, c].imshow(np.moveaxis(s.image(), 0, -1), interpolation="nearest")
+            rgba = np.zeros((*predictions[k].shape, 4))
+            rgba[..., 0] = 0.6
+            rgba[..., 3] = np.clip(predictions[k], 0, 1) * 0.8
+            axs[b * rows_per + 2, c].imshow(rgba, interpolation="nearest")
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+
+
+def save_histogram(values: NDArray[np.float64], path: str | os.PathLike[str], *, title: str,
+                   xlabel: str, bins: int = 50) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.hist(values, bins=bins, color="tab:blue", alpha=0.85)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("samples")
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)

@@ -14,6 +14,7 @@ from sandreg.errors import SandregError
 # sub-command name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``
 COMMANDS = {
     "plan": "sandreg.cli.plan",
+    "data": "sandreg.cli.data",
     "scenarios": "sandreg.cli.scenarios",
 }
 

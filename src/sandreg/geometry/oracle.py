@@ -22,7 +22,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sandreg.geometry.segments import FIXED_SCALE, segment_free_fixed, to_fixed
+from sandreg.geometry.segments import (
+    FIXED_SCALE,
+    segment_free_fixed,
+    segments_free_fixed,
+    to_fixed,
+)
 
 
 def convex_corners(occupied: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -181,10 +186,7 @@ class VisibilityGraph:
         qa, qj = _query_edges(self.occupied, corners_fx, self.quadrant, pts_fx)
         # direct point-point visibility
         ia, ib = np.triu_indices(m, k=1)
-        direct = np.array(
-            [segment_free_fixed(self.occupied, *pts_fx[a], *pts_fx[b]) for a, b in zip(ia, ib)],
-            dtype=bool,
-        )
+        direct = segments_free_fixed(self.occupied, pts_fx[ia], pts_fx[ib]).astype(bool)
         nodes = np.vstack([self.corners.astype(np.float64), pts_fx / FIXED_SCALE])
         src = np.concatenate([self.edge_i, v + qa, v + ia[direct]])
         dst = np.concatenate([self.edge_j, qj, v + ib[direct]])
