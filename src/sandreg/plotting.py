@@ -146,3 +146,25 @@ def save_histogram(values: NDArray[np.float64], path: str | os.PathLike[str], *,
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def save_length_scatter(exact: NDArray[np.float64], predicted: NDArray[np.float64],
+                        euclidean: NDArray[np.float64], path: str | os.PathLike[str], *,
+                        mse: float, mse_euclidean: float) -> None:
+    """Paper Fig. 7: estimated against true length, with the y = x line."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.scatter(exact, euclidean, s=4, alpha=0.35, c="tab:gray",
+               label=f"straight line (MSE {mse_euclidean:.1f})")
+    ax.scatter(exact, predicted, s=4, alpha=0.5, c="tab:red", label=f"S&Reg (MSE {mse:.1f})")
+    hi = float(max(exact.max(), predicted.max(), euclidean.max())) * 1.05
+    ax.plot([0, hi], [0, hi], "k-", lw=1, label="y = x")
+    ax.set_xlim(0, hi)
+    ax.set_ylim(0, hi)
+    ax.set_xlabel("exact length (px)")
+    ax.set_ylabel("estimated length (px)")
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)

@@ -15,6 +15,8 @@ from sandreg.errors import SandregError
 COMMANDS = {
     "plan": "sandreg.cli.plan",
     "data": "sandreg.cli.data",
+    "train": "sandreg.cli.train",
+    "evaluate": "sandreg.cli.evaluate",
     "scenarios": "sandreg.cli.scenarios",
 }
 

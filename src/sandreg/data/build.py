@@ -79,9 +79,9 @@ def _ray_executor(
         raise DataError("--executor ray needs Ray: pip install 'sandreg[cluster]'") from None
     started = False
     if not ray.is_initialized():
-        # SANDREG_RAY_LOCAL=1 runs every task in this process (Ray's local mode, for tests)
-        ray.init(num_cpus=workers or None, include_dashboard=False, log_to_driver=False,
-                 local_mode=os.environ.get("SANDREG_RAY_LOCAL") == "1")
+        # Joins the cluster named by RAY_ADDRESS when set, else starts a one-node local one.
+        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers,
+                 include_dashboard=False, log_to_driver=False)
         started = True
     try:
         remote = ray.remote(fn)

@@ -1,0 +1,78 @@
+"""``sandreg evaluate``: judge the network against exact ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterator
+
+from sandreg.data.sample import Sample
+
+HELP = "evaluate the network on a dataset split or a CEMP split folder"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--weights", default=None, help="checkpoint (default: the shipped weights)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", metavar="DIR", help="a sandreg dataset folder")
+    src.add_argument("--cemp", metavar="SPLIT_FOLDER", help="e.g. ../shared/datasets/cemp/TEST/SEEN")
+    p.add_argument("--split", choices=("train", "val", "test", "all"), default="test",
+                   help="with --data: which split (default test)")
+    p.add_argument("--out", required=True, metavar="REPORT_DIR")
+    p.add_argument("--max", type=int, default=None, help="evaluate at most this many cases")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto")
+    p.add_argument("--batch-size", type=int, default=32)
+
+
+def run(args: argparse.Namespace) -> int:
+    import logging
+
+    from sandreg.evaluation import evaluate_samples, write_report
+    from sandreg.models.checkpoint import load_model, shipped_weights_path
+    from sandreg.models.inference import Predictor
+
+    model = load_model(args.weights, device=args.device)
+    predictor = Predictor(model, device=args.device, precision=args.precision,
+                          batch_size=args.batch_size)
+    skipped: list[dict[str, object]] = []
+    if args.cemp:
+        from sandreg.data.cemp import CempSplit, UnreachableCase
+
+        split = CempSplit(args.cemp)
+        cases = split.cases[: args.max] if args.max else split.cases
+
+        def gen() -> Iterator[Sample]:
+            for c in cases:
+                try:
+                    yield split.sample(c, size=model.config.input_size)
+                except UnreachableCase as exc:
+                    logging.getLogger(__name__).warning("%s", exc)
+                    skipped.append({"case": c, "reason": str(exc)})
+
+        samples: Iterator[Sample] = gen()
+        source = {"cemp": str(args.cemp)}
+    else:
+        from sandreg.data.store import Dataset
+
+        ds = Dataset.open(args.data)
+        idx = list(range(len(ds))) if args.split == "all" else list(ds.split(args.split))
+        idx = idx[: args.max] if args.max else idx
+        samples = (ds[i] for i in idx)
+        source = {"data": str(args.data), "split": args.split, "data_checksum": ds.checksum}
+    ev = evaluate_samples(predictor, samples, batch_size=args.batch_size)
+    ev.skipped = skipped
+    info = {"weights": str(args.weights or shipped_weights_path()), "precision":
+            predictor.precision, **source}
+    m = write_report(ev, args.out, info=info)
+    print(f"cases             {m['n']} (skipped {len(skipped)})")
+    print(f"median rel error  {m['median_rel_error']:.2%}   (straight line "
+          f"{m['median_rel_error_euclidean']:.2%})")
+    print(f"MAE / MSE         {m['mae']:.2f} px / {m['mse']:.1f} px^2   (straight line "
+          f"{m['mae_euclidean']:.2f} / {m['mse_euclidean']:.1f}; ratio "
+          f"{m['mse_ratio_to_euclidean']:.3f})")
+    print(f"Dice / IoU        {m['dice']:.3f} / {m['iou']:.3f}")
+    print(f"coverage          {m['coverage']:.1%} of the exact path inside the region "
+          f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)")
+    print(f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({predictor.precision})")
+    print(f"wrote {args.out}/metrics.json, predictions.csv, lengths.png, regions.png")
+    return 0

@@ -1,0 +1,146 @@
+"""Judging a trained network against exact ground truth (``sandreg evaluate``)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sandreg._atomic import atomic_open
+from sandreg.data.sample import Sample
+
+
+def path_coverage(region: NDArray[np.bool_], path: NDArray[np.float64], step: float = 0.25
+                  ) -> float:
+    """Share of the polyline ``path`` (by length) inside the pixels where ``region`` is True."""
+    pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 2:
+        pts = np.vstack([pts, pts])
+    samples = []
+    for a, b in zip(pts[:-1], pts[1:]):
+        n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
+        t = (np.arange(n) + 0.5) / n
+        samples.append(a + t[:, None] * (b - a))
+    s = np.vstack(samples)
+    h, w = region.shape
+    c = np.clip(np.floor(s[:, 0]).astype(int), 0, w - 1)
+    r = np.clip(np.floor(s[:, 1]).astype(int), 0, h - 1)
+    return float(region[r, c].mean())
+
+
+def dice_iou(pred: NDArray[np.bool_], label: NDArray[np.bool_]) -> tuple[float, float]:
+    inter = float(np.logical_and(pred, label).sum())
+    total = float(pred.sum() + label.sum())
+    union = float(np.logical_or(pred, label).sum())
+    return (2 * inter / total if total else 1.0), (inter / union if union else 1.0)
+
+
+@dataclass
+class Evaluation:
+    """Per-case results and the summary of one evaluation."""
+
+    cases: list[dict[str, Any]] = field(default_factory=list)
+    skipped: list[dict[str, Any]] = field(default_factory=list)
+    seconds_per_pair: float = float("nan")
+    examples: list[tuple[Sample, NDArray[np.float32]]] = field(default_factory=list)
+
+    def metrics(self) -> dict[str, Any]:
+        pred = np.array([c["predicted"] for c in self.cases])
+        exact = np.array([c["exact"] for c in self.cases])
+        eucl = np.array([c["euclidean"] for c in self.cases])
+        cov = np.array([c["coverage"] for c in self.cases])
+        rel = np.abs(pred - exact) / exact
+        rel_e = np.abs(eucl - exact) / exact
+        mse, mse_e = float(np.mean((pred - exact) ** 2)), float(np.mean((eucl - exact) ** 2))
+        return {
+            "n": len(self.cases),
+            "median_rel_error": float(np.median(rel)),
+            "mean_rel_error": float(np.mean(rel)),
+            "p90_rel_error": float(np.percentile(rel, 90)),
+            "mae": float(np.mean(np.abs(pred - exact))),
+            "mse": mse,
+            "mse_euclidean": mse_e,
+            "mse_ratio_to_euclidean": mse / mse_e if mse_e else float("nan"),
+            "mae_euclidean": float(np.mean(np.abs(eucl - exact))),
+            "median_rel_error_euclidean": float(np.median(rel_e)),
+            "dice": float(np.mean([c["dice"] for c in self.cases])),
+            "iou": float(np.mean([c["iou"] for c in self.cases])),
+            "coverage": float(np.mean(cov)),
+            "coverage_share_ge_0.9": float(np.mean(cov >= 0.9)),
+            "seconds_per_pair": self.seconds_per_pair,
+            "skipped": self.skipped,
+            "units": "lengths in pixels of the original map",
+        }
+
+
+def evaluate_samples(predictor: Any, samples: Iterable[Sample], *, batch_size: int = 32,
+                     keep_examples: int = 16) -> Evaluation:
+    """Predict every sample and compare with its exact labels."""
+    ev = Evaluation()
+    busy = 0.0
+    batch: list[Sample] = []
+
+    def flush() -> None:
+        nonlocal busy
+        t0 = time.perf_counter()
+        regions, lengths = predictor.predict_images([s.image() for s in batch])
+        busy += time.perf_counter() - t0
+        for s, reg, length in zip(batch, regions, lengths):
+            hard = reg >= 0.5
+            dice, iou = dice_iou(hard, s.region)
+            ev.cases.append({
+                "case": s.case,
+                "predicted": float(length / s.scale),
+                "exact": float(s.source_length),
+                "euclidean": float(s.euclidean / s.scale),
+                "dice": dice,
+                "iou": iou,
+                "coverage": path_coverage(hard, s.path),
+                "family": s.family,
+            })
+            if len(ev.examples) < keep_examples:
+                ev.examples.append((s, reg))
+        batch.clear()
+
+    for s in samples:
+        batch.append(s)
+        if len(batch) == batch_size:
+            flush()
+    if batch:
+        flush()
+    ev.seconds_per_pair = busy / max(len(ev.cases), 1)
+    return ev
+
+
+def write_report(ev: Evaluation, out: str | os.PathLike[str], *, info: dict[str, Any]) -> dict[str, Any]:
+    """Write metrics.json, predictions.csv, the Fig. 7 scatter and the Fig. 6c grid."""
+    from sandreg.plotting import save_length_scatter, save_sample_grid
+
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    metrics = {**ev.metrics(), **info}
+    with atomic_open(root / "metrics.json") as fh:
+        json.dump(metrics, fh, indent=1)
+    with atomic_open(root / "predictions.csv", "w") as fh:
+        cols = ["case", "predicted", "exact", "euclidean", "dice", "iou", "coverage", "family"]
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for c in ev.cases:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in c.items()})
+    pred = np.array([c["predicted"] for c in ev.cases])
+    exact = np.array([c["exact"] for c in ev.cases])
+    eucl = np.array([c["euclidean"] for c in ev.cases])
+    save_length_scatter(exact, pred, eucl, root / "lengths.png", mse=metrics["mse"],
+                        mse_euclidean=metrics["mse_euclidean"])
+    if ev.examples:
+        save_sample_grid([s for s, _ in ev.examples], root / "regions.png",
+                         predictions=[r for _, r in ev.examples])
+    return metrics

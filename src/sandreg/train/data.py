@@ -1,0 +1,92 @@
+"""Torch datasets over sandreg dataset folders (all samples held packed in memory)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from sandreg.data.sample import GOAL_RADIUS_PX
+from sandreg.data.store import Dataset
+
+
+def _disc_offsets(radius: float) -> NDArray[np.int64]:
+    r = int(np.ceil(radius)) + 1
+    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+    return np.stack([dy.ravel(), dx.ravel()], axis=1)
+
+
+class PairTensors(torch.utils.data.Dataset):  # type: ignore[type-arg]
+    """Samples from one or more datasets (and index subsets) as network tensors.
+
+    Items are ``(image (3, H, W) float in [0, 1], region (1, H, W) float, length_norm, index)``;
+    ``length_norm`` is the exact length divided by the map's diagonal.  With ``augment``,
+    each item is flipped/rotated by one of the 8 symmetries of the square, drawn from
+    ``(seed, epoch, index)`` so that runs (and resumed runs) are reproducible.
+    """
+
+    def __init__(self, parts: Sequence[tuple[Dataset, NDArray[np.int64]]], *,
+                 augment: bool = False, seed: int = 0) -> None:
+        occ, reg, start, goal, length, origin = [], [], [], [], [], []
+        for ds, idx in parts:
+            a = ds.arrays(["occupied", "region", "start", "goal", "length", "case"])
+            occ.append(a["occupied"][idx])
+            reg.append(a["region"][idx])
+            start.append(a["start"][idx])
+            goal.append(a["goal"][idx])
+            length.append(a["length"][idx])
+            origin.append(np.asarray(idx))
+        self.occupied = np.concatenate(occ)
+        self.region = np.concatenate(reg)
+        self.start = np.concatenate(start)
+        self.goal = np.concatenate(goal)
+        self.length = np.concatenate(length)
+        self.source_index = np.concatenate(origin)
+        self.width = self.occupied.shape[-1] * 8
+        self.height = self.occupied.shape[1]
+        self.diagonal = float(np.hypot(self.width, self.height))
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0
+        self._disc = _disc_offsets(GOAL_RADIUS_PX)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.length)
+
+    def _image(self, k: int) -> NDArray[np.float32]:
+        h, w = self.height, self.width
+        occ = np.unpackbits(self.occupied[k], axis=-1, count=w).astype(bool)
+        grey = np.where(occ, 0.0, 1.0).astype(np.float32)
+        img = np.stack([grey, grey, grey])
+        for centre, colour in ((self.start[k], (1.0, 0.0, 0.0)), (self.goal[k], (0.0, 0.0, 1.0))):
+            cx, cy = centre
+            rows = int(np.floor(cy)) + self._disc[:, 0]
+            cols = int(np.floor(cx)) + self._disc[:, 1]
+            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            rows, cols = rows[inside], cols[inside]
+            near = np.hypot(cols + 0.5 - cx, rows + 0.5 - cy) <= GOAL_RADIUS_PX
+            for ch in range(3):
+                img[ch, rows[near], cols[near]] = colour[ch]
+        return img
+
+    def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+        img = self._image(k)
+        region = np.unpackbits(self.region[k], axis=-1, count=self.width).astype(np.float32)
+        region = region[None]
+        if self.augment:
+            g = np.random.default_rng([self.seed, self.epoch, int(k)])
+            rot, flip = int(g.integers(4)), bool(g.integers(2))
+            img, region = np.rot90(img, rot, axes=(1, 2)), np.rot90(region, rot, axes=(1, 2))
+            if flip:
+                img, region = img[:, :, ::-1], region[:, :, ::-1]
+        return (
+            torch.from_numpy(np.ascontiguousarray(img)),
+            torch.from_numpy(np.ascontiguousarray(region)),
+            torch.tensor(self.length[k] / self.diagonal, dtype=torch.float32),
+            int(k),
+        )

@@ -1,0 +1,39 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def sandreg(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "sandreg", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_generate_show_stats(tmp_path) -> None:
+    r = sandreg("data", "generate", "--out", str(tmp_path / "ds"), "--n", "30", "--seed", "1",
+                "--workers", "2", "--shard-size", "10")
+    assert r.returncode == 0, r.stderr
+    assert "30 samples in 3 shards" in r.stdout and "samples/s" in r.stdout
+    r = sandreg("data", "show", str(tmp_path / "ds"), "--n", "8", "--out", str(tmp_path / "g.png"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "g.png").stat().st_size > 5000
+    r = sandreg("data", "stats", str(tmp_path / "ds"))
+    assert r.returncode == 0, r.stderr
+    st = json.loads((tmp_path / "ds" / "stats.json").read_text())
+    assert st["n"] == 30 and sum(st["splits"].values()) == 30
+    assert sum(sum(v.values()) for v in st["families"].values()) == 30
+    for f in ("length_hist.png", "detour_hist.png"):
+        assert (tmp_path / "ds" / f).stat().st_size > 1000
+
+
+def test_errors_name_the_file(tmp_path) -> None:
+    r = sandreg("data", "stats", str(tmp_path / "missing"))
+    assert r.returncode == 2 and "missing" in r.stderr
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "manifest.json").write_text("{broken")
+    r = sandreg("data", "show", str(tmp_path / "bad"), "--out", str(tmp_path / "x.png"))
+    assert r.returncode == 2 and "manifest.json" in r.stderr
+    assert not (tmp_path / "x.png").exists()
+    r = sandreg("data", "import-cemp", str(tmp_path), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "MAP [BINARY]" in r.stderr

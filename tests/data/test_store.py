@@ -1,0 +1,124 @@
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sandreg.data.build import generate_dataset
+from sandreg.data.generate import GeneratorConfig, make_sample
+from sandreg.data.store import DataError, Dataset, split_indices
+from sandreg.errors import OutputError
+
+SMALL = GeneratorConfig(families=("blocks", "gaps", "maze"))
+
+
+def test_round_trip_and_byte_identical(tmp_path) -> None:
+    a = generate_dataset(tmp_path / "a", 25, seed=4, config=SMALL, shard_size=10, workers=2)
+    b = generate_dataset(tmp_path / "b", 25, seed=4, config=SMALL, shard_size=10, workers=1)
+    assert len(a) == 25 and len(a.manifest["shards"]) == 3
+    for f in ("shard-00000.npz", "shard-00001.npz", "shard-00002.npz"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    s, ref = a[13], make_sample(13, 4, SMALL)
+    assert np.array_equal(s.occupied, ref.occupied) and np.array_equal(s.region, ref.region)
+    assert s.length == ref.length and np.array_equal(s.path, ref.path)
+    assert s.family == ref.family and s.case == 13
+    a.verify()
+    c = generate_dataset(tmp_path / "c", 25, seed=5, config=SMALL, shard_size=10, workers=1)
+    assert (tmp_path / "c" / "shard-00000.npz").read_bytes() != (
+        tmp_path / "a" / "shard-00000.npz").read_bytes()
+    assert c.checksum != a.checksum
+
+
+def test_splits_are_6_2_2_and_disjoint() -> None:
+    tr, va, te = (split_indices(1000, s) for s in ("train", "val", "test"))
+    assert (len(tr), len(va), len(te)) == (600, 200, 200)
+    assert len(set(tr) | set(va) | set(te)) == 1000
+
+
+def test_corrupted_shard_is_named(tmp_path) -> None:
+    ds = generate_dataset(tmp_path / "d", 12, seed=1, config=SMALL, shard_size=6, workers=1)
+    shard = tmp_path / "d" / "shard-00001.npz"
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(DataError, match=r"corrupted.*shard-00001\.npz"):
+        Dataset.open(tmp_path / "d")[7]
+    with pytest.raises(DataError, match=r"shard-00001\.npz"):
+        ds.verify()
+    shard.write_bytes(b"not a zip")
+    with pytest.raises(DataError, match=r"shard-00001\.npz"):
+        Dataset.open(tmp_path / "d")[8]
+
+
+def test_bad_output_folders(tmp_path) -> None:
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OutputError, match="file"):
+        generate_dataset(tmp_path / "file" / "sub", 2, config=SMALL, workers=1)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(DataError, match="not empty"):
+        generate_dataset(tmp_path / "other", 2, config=SMALL, workers=1)
+    generate_dataset(tmp_path / "ok", 3, seed=1, config=SMALL, workers=1)
+    with pytest.raises(DataError, match="different dataset"):
+        generate_dataset(tmp_path / "ok", 3, seed=2, config=SMALL, workers=1)
+    if os.geteuid() != 0:  # root ignores permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        with pytest.raises(OutputError, match="not writable"):
+            generate_dataset(ro, 2, config=SMALL, workers=1)
+
+
+def test_unwritable_output_folder_cli(tmp_path) -> None:
+    (tmp_path / "f").write_text("x")
+    r = subprocess.run([sys.executable, "-m", "sandreg", "data", "generate", "--out",
+                        str(tmp_path / "f" / "ds"), "--n", "2"], capture_output=True, text=True)
+    assert r.returncode == 2 and str(tmp_path / "f" / "ds") in r.stderr
+
+
+def test_killed_generation_resumes_to_identical_dataset(tmp_path) -> None:
+    args = ["--n", "48", "--seed", "3", "--families", "blocks,gaps", "--shard-size", "4",
+            "--workers", "1"]
+    cmd = [sys.executable, "-m", "sandreg", "data", "generate"]
+    proc = subprocess.Popen([*cmd, "--out", str(tmp_path / "killed"), *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((tmp_path / "killed").glob("shard-*.npz"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    written = len(list((tmp_path / "killed").glob("shard-*.npz")))
+    assert 2 <= written < 12, "the run should have been killed part-way"
+    doc = json.loads((tmp_path / "killed" / "manifest.json").read_text())
+    assert doc["status"] == "incomplete"
+    with pytest.raises(DataError, match="incomplete"):
+        Dataset.open(tmp_path / "killed")
+    r = subprocess.run([*cmd, "--out", str(tmp_path / "killed"), *args], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([*cmd, "--out", str(tmp_path / "clean"), *args], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    killed, clean = Dataset.open(tmp_path / "killed"), Dataset.open(tmp_path / "clean")
+    assert killed.manifest["shards"] == clean.manifest["shards"]
+    for f in sorted((tmp_path / "clean").glob("shard-*.npz")):
+        assert (tmp_path / "killed" / f.name).read_bytes() == f.read_bytes()
+    assert not list((tmp_path / "killed").glob(".*"))  # no temporary files left
+    killed.verify()
+    assert len(killed) == 48
+
+
+def test_ray_executor_on_a_local_cluster(tmp_path, monkeypatch) -> None:
+    """Ray's ``local_mode`` is gone from current Ray; a one-node local cluster stands in."""
+    pytest.importorskip("ray")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    a = generate_dataset(tmp_path / "ray", 8, seed=2, config=SMALL, shard_size=4,
+                         executor="ray", workers=2)
+    b = generate_dataset(tmp_path / "proc", 8, seed=2, config=SMALL, shard_size=4, workers=1)
+    assert a.manifest["shards"] == b.manifest["shards"]

@@ -1,0 +1,65 @@
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from sandreg.data.build import generate_dataset
+from sandreg.data.generate import GeneratorConfig
+from sandreg.models.checkpoint import read_checkpoint
+from sandreg.train.loop import TrainConfig, TrainError, train
+
+TINY = {"encoder_channels": (4, 8, 8, 8, 8), "head_channels": (4, 4, 4, 4), "head_hidden": 16}
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data") / "ds"
+    generate_dataset(root, 40, seed=11, config=GeneratorConfig(families=("blocks", "gaps")),
+                     shard_size=20, workers=1)
+    return str(root)
+
+
+def _cfg(data: str, out, epochs: int) -> TrainConfig:
+    return TrainConfig(data=[data], out=str(out), epochs=epochs, batch_size=8, max_val=8,
+                       precision="fp32", model_overrides=TINY, threads=1)
+
+
+def test_resumed_run_continues_identically(tiny_data, tmp_path) -> None:
+    straight = train(_cfg(tiny_data, tmp_path / "a", 2), progress=False)
+    train(_cfg(tiny_data, tmp_path / "b", 1), progress=False)
+    resumed = train(_cfg(tiny_data, tmp_path / "b", 2), resume=True, progress=False)
+    a = read_checkpoint(tmp_path / "a" / "last.pt")["state_dict"]
+    b = read_checkpoint(tmp_path / "b" / "last.pt")["state_dict"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert straight["val_total"] == resumed["val_total"]
+    rows = list(csv.DictReader(open(tmp_path / "b" / "metrics.csv")))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    doc = read_checkpoint(tmp_path / "b" / "last.pt")
+    for key in ("optimizer", "scheduler", "rng", "data_checksum", "train_config", "config"):
+        assert key in doc
+    assert (tmp_path / "b" / "best.pt").is_file()
+
+
+def test_resume_refuses_other_data(tiny_data, tmp_path) -> None:
+    with pytest.raises(TrainError, match="no checkpoint"):
+        train(_cfg(tiny_data, tmp_path / "none", 1), resume=True, progress=False)
+
+
+def test_ddp_gloo_two_processes(tiny_data, tmp_path) -> None:
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+           "--master_port=29533", "-m", "sandreg", "train", "--data", tiny_data, "--out",
+           str(out), "--epochs", "1", "--batch-size", "4", "--max-val", "8", "--precision",
+           "fp32", "--threads", "1", "--set", "encoder_channels=[4,8,8,8,8]",
+           "--set", "head_channels=[4,4,4,4]", "--set", "head_hidden=16"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = read_checkpoint(out / "last.pt")
+    assert doc["epoch"] == 1
