@@ -90,7 +90,7 @@ def test_config_round_trip() -> None:
 def test_one_step_lowers_the_loss_on_a_fixed_batch() -> None:
     torch.manual_seed(0)
     m = SRegNet(dataclasses.replace(preset("compact"), dropout=0.0))
-    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-5)  # larger first Adam steps overshoot MSE
     x = torch.rand(4, 3, 256, 256)
     y = (torch.rand(4, 1, 256, 256) > 0.7).float()
     length = torch.rand(4)
@@ -99,7 +99,7 @@ def test_one_step_lowers_the_loss_on_a_fixed_batch() -> None:
     before.backward()
     opt.step()
     after = geometric_loss(m(x), y, length).total
-    assert float(after) < float(before)
+    assert after.item() < before.item()
 
 
 def test_bf16_agrees_with_fp32() -> None:

@@ -164,6 +164,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
 
     train_ds, val_ds, checksums = build_datasets(cfg)
     model_cfg = dataclasses.replace(preset(cfg.preset), **cfg.model_overrides)
+    torch.manual_seed(cfg.seed)  # the initial weights depend on the seed alone
     model = SRegNet(model_cfg).to(cfg.device).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(opt, T_0=1, T_mult=2)
