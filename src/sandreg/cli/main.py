@@ -17,6 +17,7 @@ COMMANDS = {
     "data": "sandreg.cli.data",
     "train": "sandreg.cli.train",
     "evaluate": "sandreg.cli.evaluate",
+    "bench": "sandreg.cli.bench",
     "scenarios": "sandreg.cli.scenarios",
 }
 

@@ -1,6 +1,8 @@
 """Multi-goal planners behind one interface, and their registry."""
 
+from sandreg.planners import baselines as _baselines  # noqa: F401  (registers baselines)
 from sandreg.planners import oracle as _oracle  # noqa: F401  (registers "oracle")
+from sandreg.planners import sff as _sff  # noqa: F401  (registers "sff")
 from sandreg.planners.api import plan_tour
 from sandreg.planners.base import (
     MultiGoalPlanner,

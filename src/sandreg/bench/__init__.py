@@ -1,0 +1,1 @@
+"""Benchmarks: experiment runners that print tables and write JSON."""

@@ -1,0 +1,42 @@
+"""``sandreg bench``: benchmarks that print a table and write JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
+    pl = sub.add_parser("planners", help="single-query planners (and OMPL's RRT* if installed)")
+    pl.add_argument("--scenarios", default="simple,complex")
+    pl.add_argument("--queries", type=int, default=5, help="goal pairs per scenario")
+    pl.add_argument("--seeds", type=int, default=5)
+    pl.add_argument("--budget", type=int, default=2000, help="samples per run")
+    pl.add_argument("--step-size", type=float, default=8.0)
+    pl.add_argument("--no-ompl", action="store_true", help="skip OMPL even if installed")
+    pl.add_argument("--json", default="bench-planners.json", metavar="OUT")
+    pl.set_defaults(_action=_planners)
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(args._action(args))
+
+
+def _planners(args: argparse.Namespace) -> int:
+    from sandreg._atomic import atomic_open, check_writable
+    from sandreg.bench.planners import bench_planners, format_table
+
+    check_writable(args.json)
+    doc = bench_planners([s.strip() for s in args.scenarios.split(",") if s.strip()],
+                         n_queries=args.queries, seeds=args.seeds, budget=args.budget,
+                         step_size=args.step_size, with_ompl=not args.no_ompl,
+                         progress=lambda s: print(f"  {s}", file=sys.stderr))
+    print(format_table(doc))
+    with atomic_open(args.json) as fh:
+        json.dump(doc, fh, indent=1)
+    print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,187 @@
+"""Space-filling forest (Janos, Vonasek, Penicka, RA-L 2021), the paper's SFF baseline.
+
+One tree per goal, all growing at once from a frontier of open nodes.  Each iteration
+(one sample of the shared budget) takes a random open node and tries a new node at distance
+``step_size`` in a random direction; it is accepted when the point and the edge are free and
+no existing node of any tree lies closer than ``min_spacing`` (the forest fills space rather
+than crowding).  A node that fails ``max_failures`` times is closed.  When a new node comes
+within ``connect_distance`` of a node of another tree and the segment between them is free,
+an edge between the two goals is recorded with its cost, keeping the cheapest per pair.
+
+Pairs never connected directly are routed through other goals' trees (shortest paths over
+the recorded goal graph) where possible, else reported as missing.  Then the LKH tour, and
+the legs taken from the trees.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from sandreg.geometry.segments import FIXED_SCALE
+from sandreg.maps.occupancy import OccupancyMap
+from sandreg.planners.base import TourResult, register_planner, stitch
+from sandreg.planners.baselines import failed_pair_cost, finish_tour
+from sandreg.planners.rrt import _free
+from sandreg.tsp import solve_tour
+
+
+@njit(cache=True)
+def _sff_grow(occ: np.ndarray, rand: np.ndarray, nodes: np.ndarray, tree: np.ndarray,
+              parent: np.ndarray, cost: np.ndarray, fails: np.ndarray, open_list: np.ndarray,
+              meta: np.ndarray, edge_cost: np.ndarray, edge_a: np.ndarray, edge_b: np.ndarray,
+              step: float, spacing: float, connect: float, max_failures: int, scale: int
+              ) -> int:
+    """meta = [n_nodes, n_open]; returns samples used."""
+    h, w = occ.shape
+    sp2 = spacing * spacing
+    cn2 = connect * connect
+    for it in range(rand.shape[0]):
+        n, n_open = meta[0], meta[1]
+        if n_open == 0:
+            return it
+        k = min(int(rand[it, 0] * n_open), n_open - 1)
+        u = open_list[k]
+        ang = rand[it, 1] * 2.0 * math.pi
+        cx = round((nodes[u, 0] + step * math.cos(ang)) * scale) / scale
+        cy = round((nodes[u, 1] + step * math.sin(ang)) * scale) / scale
+        ok = 0.0 <= cx < w and 0.0 <= cy < h
+        if ok:
+            for j in range(n):
+                if j != u and (nodes[j, 0] - cx) ** 2 + (nodes[j, 1] - cy) ** 2 < sp2:
+                    ok = False
+                    break
+        if ok:
+            ok = _free(occ, nodes[u, 0], nodes[u, 1], cx, cy, scale)
+        if not ok:
+            fails[u] += 1
+            if fails[u] >= max_failures:  # close u: swap-remove from the frontier
+                open_list[k] = open_list[n_open - 1]
+                meta[1] = n_open - 1
+            continue
+        nodes[n, 0], nodes[n, 1] = cx, cy
+        tree[n] = tree[u]
+        parent[n] = u
+        cost[n] = cost[u] + math.hypot(cx - nodes[u, 0], cy - nodes[u, 1])
+        open_list[n_open] = n
+        meta[0], meta[1] = n + 1, n_open + 1
+        ta = tree[n]
+        for j in range(n):
+            tb = tree[j]
+            if tb == ta:
+                continue
+            d2 = (nodes[j, 0] - cx) ** 2 + (nodes[j, 1] - cy) ** 2
+            if d2 > cn2:
+                continue
+            c = cost[n] + math.sqrt(d2) + cost[j]
+            if c < edge_cost[ta, tb] and _free(occ, cx, cy, nodes[j, 0], nodes[j, 1], scale):
+                edge_cost[ta, tb] = edge_cost[tb, ta] = c
+                edge_a[ta, tb], edge_b[ta, tb] = n, j
+                edge_a[tb, ta], edge_b[tb, ta] = j, n
+    return rand.shape[0]
+
+
+def _root_path(nodes: NDArray[np.float64], parent: NDArray[np.int64], k: int
+               ) -> NDArray[np.float64]:
+    chain = [k]
+    while parent[chain[-1]] >= 0:
+        chain.append(int(parent[chain[-1]]))
+    return nodes[chain]  # from node k up to its goal
+
+
+@register_planner("sff")
+class SpaceFillingForest:
+    """Args: max_samples (shared by all trees, 2000 in the paper), step_size (12 px),
+    min_spacing (default step / 2), connect_distance (default 2 * step), max_failures (3, as
+    in Janos et al.), tour_method.
+
+    The defaults were chosen on the bundled scenarios: with step 8 px, or a spacing of 0.9 x
+    step, the frontier dies out (every open node closed) long before 2000 samples.
+    """
+
+    name = "sff"
+
+    def __init__(self, max_samples: int = 2000, step_size: float = 12.0,
+                 min_spacing: float | None = None, connect_distance: float | None = None,
+                 max_failures: int = 3, tour_method: str = "lkh") -> None:
+        self.max_samples = int(max_samples)
+        self.step = float(step_size)
+        self.spacing = float(min_spacing if min_spacing is not None else 0.5 * step_size)
+        self.connect = float(connect_distance if connect_distance is not None
+                             else 2.0 * step_size)
+        self.max_failures = int(max_failures)
+        self.tour_method = tour_method
+
+    def plan(self, occupancy: OccupancyMap, goals: NDArray[np.float64], *,
+             rng: np.random.Generator) -> TourResult:
+        t0 = time.perf_counter()
+        m = len(goals)
+        cap = m + self.max_samples
+        nodes = np.zeros((cap, 2))
+        nodes[:m] = np.round(goals * FIXED_SCALE) / FIXED_SCALE
+        tree = np.full(cap, -1, dtype=np.int64)
+        tree[:m] = np.arange(m)
+        parent = np.full(cap, -1, dtype=np.int64)
+        cost = np.zeros(cap)
+        fails = np.zeros(cap, dtype=np.int64)
+        open_list = np.zeros(cap, dtype=np.int64)
+        open_list[:m] = np.arange(m)
+        meta = np.array([m, m], dtype=np.int64)
+        edge_cost = np.full((m, m), np.inf)
+        edge_a = np.full((m, m), -1, dtype=np.int64)
+        edge_b = np.full((m, m), -1, dtype=np.int64)
+        # goals that see each other directly are connected from the start
+        for i, j in itertools.combinations(range(m), 2):
+            d = math.dist(goals[i], goals[j])
+            if d <= self.connect and occupancy.segment_free(goals[i], goals[j]):
+                edge_cost[i, j] = edge_cost[j, i] = d
+                edge_a[i, j], edge_b[i, j], edge_a[j, i], edge_b[j, i] = i, j, j, i
+        rand = rng.random((self.max_samples, 2))
+        used = _sff_grow(occupancy.occupied, rand, nodes, tree, parent, cost, fails, open_list,
+                         meta, edge_cost, edge_a, edge_b, self.step, self.spacing, self.connect,
+                         self.max_failures, FIXED_SCALE)
+        n = int(meta[0])
+        nodes, parent = nodes[:n], parent[:n]
+
+        def direct_leg(a: int, b: int) -> NDArray[np.float64]:
+            u, v = int(edge_a[a, b]), int(edge_b[a, b])
+            return np.vstack([_root_path(nodes, parent, u)[::-1], _root_path(nodes, parent, v)])
+
+        # route pairs without a direct edge through other goals (Floyd-Warshall)
+        dist = edge_cost.copy()
+        np.fill_diagonal(dist, 0.0)
+        nxt = np.where(np.isfinite(dist), np.arange(m)[None, :], -1)
+        for k in range(m):
+            via = dist[:, k : k + 1] + dist[k : k + 1, :]
+            better = via < dist
+            dist = np.where(better, via, dist)
+            nxt = np.where(better, nxt[:, k : k + 1], nxt)
+        legs: dict[tuple[int, int], NDArray[np.float64]] = {}
+        missing = []
+        big = failed_pair_cost(occupancy, m)
+        weights = np.where(np.isfinite(dist), dist, big)
+        for a, b in itertools.combinations(range(m), 2):
+            if not np.isfinite(dist[a, b]):
+                missing.append((a, b))
+                continue
+            hops, cur = [], a
+            while cur != b:
+                step = int(nxt[cur, b])
+                hops.append(direct_leg(cur, step))
+                cur = step
+            legs[(a, b)] = stitch(hops)
+        t1 = time.perf_counter()
+        tour = solve_tour(weights, self.tour_method)
+        t2 = time.perf_counter()
+        timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
+        res = finish_tour(self.name, goals, weights, legs, tour.order, timings, int(used),
+                          missing)
+        direct = int(np.isfinite(edge_cost[np.triu_indices(m, 1)]).sum())
+        note = f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes"
+        return res.replace(message="; ".join(filter(None, [res.message, note])),
+                           extras={"tree_nodes": nodes, "tree_parents": parent})
