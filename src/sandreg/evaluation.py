@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
 import time
@@ -18,14 +19,15 @@ from sandreg._atomic import atomic_open
 from sandreg.data.sample import Sample
 
 
-def path_coverage(region: NDArray[np.bool_], path: NDArray[np.float64], step: float = 0.25
-                  ) -> float:
+def path_coverage(
+    region: NDArray[np.bool_], path: NDArray[np.float64], step: float = 0.25
+) -> float:
     """Share of the polyline ``path`` (by length) inside the pixels where ``region`` is True."""
     pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
     if len(pts) < 2:
         pts = np.vstack([pts, pts])
     samples = []
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in itertools.pairwise(pts):
         n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
         t = (np.arange(n) + 0.5) / n
         samples.append(a + t[:, None] * (b - a))
@@ -50,7 +52,7 @@ class Evaluation:
     cases: list[dict[str, Any]] = field(default_factory=list)
     skipped: list[dict[str, Any]] = field(default_factory=list)
     seconds_per_pair: float = float("nan")
-    examples: list[tuple[Sample, NDArray[np.float32]]] = field(default_factory=list)
+    examples: list[tuple[Sample, NDArray[np.float64]]] = field(default_factory=list)
 
     def metrics(self) -> dict[str, Any]:
         pred = np.array([c["predicted"] for c in self.cases])
@@ -81,8 +83,9 @@ class Evaluation:
         }
 
 
-def evaluate_samples(predictor: Any, samples: Iterable[Sample], *, batch_size: int = 32,
-                     keep_examples: int = 16) -> Evaluation:
+def evaluate_samples(
+    predictor: Any, samples: Iterable[Sample], *, batch_size: int = 32, keep_examples: int = 16
+) -> Evaluation:
     """Predict every sample and compare with its exact labels."""
     ev = Evaluation()
     busy = 0.0
@@ -96,18 +99,20 @@ def evaluate_samples(predictor: Any, samples: Iterable[Sample], *, batch_size: i
         for s, reg, length in zip(batch, regions, lengths):
             hard = reg >= 0.5
             dice, iou = dice_iou(hard, s.region)
-            ev.cases.append({
-                "case": s.case,
-                "predicted": float(length / s.scale),
-                "exact": float(s.source_length),
-                "euclidean": float(s.euclidean / s.scale),
-                "dice": dice,
-                "iou": iou,
-                "coverage": path_coverage(hard, s.path),
-                "family": s.family,
-            })
+            ev.cases.append(
+                {
+                    "case": s.case,
+                    "predicted": float(length / s.scale),
+                    "exact": float(s.source_length),
+                    "euclidean": float(s.euclidean / s.scale),
+                    "dice": dice,
+                    "iou": iou,
+                    "coverage": path_coverage(hard, s.path),
+                    "family": s.family,
+                }
+            )
             if len(ev.examples) < keep_examples:
-                ev.examples.append((s, reg))
+                ev.examples.append((s, reg.astype(np.float64)))
         batch.clear()
 
     for s in samples:
@@ -120,7 +125,9 @@ def evaluate_samples(predictor: Any, samples: Iterable[Sample], *, batch_size: i
     return ev
 
 
-def write_report(ev: Evaluation, out: str | os.PathLike[str], *, info: dict[str, Any]) -> dict[str, Any]:
+def write_report(
+    ev: Evaluation, out: str | os.PathLike[str], *, info: dict[str, Any]
+) -> dict[str, Any]:
     """Write metrics.json, predictions.csv, the Fig. 7 scatter and the Fig. 6c grid."""
     from sandreg.plotting import save_length_scatter, save_sample_grid
 
@@ -138,9 +145,18 @@ def write_report(ev: Evaluation, out: str | os.PathLike[str], *, info: dict[str,
     pred = np.array([c["predicted"] for c in ev.cases])
     exact = np.array([c["exact"] for c in ev.cases])
     eucl = np.array([c["euclidean"] for c in ev.cases])
-    save_length_scatter(exact, pred, eucl, root / "lengths.png", mse=metrics["mse"],
-                        mse_euclidean=metrics["mse_euclidean"])
+    save_length_scatter(
+        exact,
+        pred,
+        eucl,
+        root / "lengths.png",
+        mse=metrics["mse"],
+        mse_euclidean=metrics["mse_euclidean"],
+    )
     if ev.examples:
-        save_sample_grid([s for s, _ in ev.examples], root / "regions.png",
-                         predictions=[r for _, r in ev.examples])
+        save_sample_grid(
+            [s for s, _ in ev.examples],
+            root / "regions.png",
+            predictions=[r for _, r in ev.examples],
+        )
     return metrics

@@ -101,9 +101,14 @@ def save_tour_image(
         plt.close(fig)
 
 
-def save_sample_grid(samples: list[Any], path: str | os.PathLike[str], *,
-                     predictions: list[NDArray[np.float64]] | None = None,
-                     columns: int = 8, dpi: int = 110) -> None:
+def save_sample_grid(
+    samples: list[Any],
+    path: str | os.PathLike[str],
+    *,
+    predictions: list[NDArray[np.float64]] | None = None,
+    columns: int = 8,
+    dpi: int = 110,
+) -> None:
     """Paper Fig. 6: inputs (a), labelled regions (b) and, if given, predicted regions (c).
 
     Each sample takes one column block: its RGB input above its label (and prediction).
@@ -113,8 +118,9 @@ def save_sample_grid(samples: list[Any], path: str | os.PathLike[str], *,
     n = len(samples)
     cols = min(columns, n)
     blocks = (n + cols - 1) // cols
-    fig, axs = plt.subplots(blocks * rows_per, cols, figsize=(1.6 * cols, 1.6 * blocks * rows_per),
-                            squeeze=False)
+    fig, axs = plt.subplots(
+        blocks * rows_per, cols, figsize=(1.6 * cols, 1.6 * blocks * rows_per), squeeze=False
+    )
     for ax in axs.ravel():
         ax.axis("off")
     for k, s in enumerate(samples):
@@ -134,8 +140,14 @@ def save_sample_grid(samples: list[Any], path: str | os.PathLike[str], *,
     plt.close(fig)
 
 
-def save_histogram(values: NDArray[np.float64], path: str | os.PathLike[str], *, title: str,
-                   xlabel: str, bins: int = 50) -> None:
+def save_histogram(
+    values: NDArray[np.float64],
+    path: str | os.PathLike[str],
+    *,
+    title: str,
+    xlabel: str,
+    bins: int = 50,
+) -> None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.hist(values, bins=bins, color="tab:blue", alpha=0.85)
@@ -148,14 +160,26 @@ def save_histogram(values: NDArray[np.float64], path: str | os.PathLike[str], *,
     plt.close(fig)
 
 
-def save_length_scatter(exact: NDArray[np.float64], predicted: NDArray[np.float64],
-                        euclidean: NDArray[np.float64], path: str | os.PathLike[str], *,
-                        mse: float, mse_euclidean: float) -> None:
+def save_length_scatter(
+    exact: NDArray[np.float64],
+    predicted: NDArray[np.float64],
+    euclidean: NDArray[np.float64],
+    path: str | os.PathLike[str],
+    *,
+    mse: float,
+    mse_euclidean: float,
+) -> None:
     """Paper Fig. 7: estimated against true length, with the y = x line."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
-    ax.scatter(exact, euclidean, s=4, alpha=0.35, c="tab:gray",
-               label=f"straight line (MSE {mse_euclidean:.1f})")
+    ax.scatter(
+        exact,
+        euclidean,
+        s=4,
+        alpha=0.35,
+        c="tab:gray",
+        label=f"straight line (MSE {mse_euclidean:.1f})",
+    )
     ax.scatter(exact, predicted, s=4, alpha=0.5, c="tab:red", label=f"S&Reg (MSE {mse:.1f})")
     hi = float(max(exact.max(), predicted.max(), euclidean.max())) * 1.05
     ax.plot([0, hi], [0, hi], "k-", lw=1, label="y = x")

@@ -13,34 +13,67 @@ import pytest
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
 
-TINY = ["--set", "encoder_channels=[4,8,8,8,8]", "--set", "head_channels=[4,4,4,4]",
-        "--set", "head_hidden=16"]
+TINY = [
+    "--set",
+    "encoder_channels=[4,8,8,8,8]",
+    "--set",
+    "head_channels=[4,4,4,4]",
+    "--set",
+    "head_hidden=16",
+]
 
 
 def sandreg(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sandreg", *args], capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "sandreg", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("te")
-    generate_dataset(root / "ds", 30, seed=2, config=GeneratorConfig(families=("blocks",)),
-                     shard_size=30, workers=1)
-    r = sandreg("train", "--data", str(root / "ds"), "--out", str(root / "run"), "--epochs",
-                "1", "--batch-size", "8", "--max-val", "6", "--threads", "1", *TINY)
+    generate_dataset(
+        root / "ds",
+        30,
+        seed=2,
+        config=GeneratorConfig(families=("blocks",)),
+        shard_size=30,
+        workers=1,
+    )
+    r = sandreg(
+        "train",
+        "--data",
+        str(root / "ds"),
+        "--out",
+        str(root / "run"),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "8",
+        "--max-val",
+        "6",
+        "--threads",
+        "1",
+        *TINY,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     return root
 
 
 def test_evaluate_on_our_split(trained) -> None:
     out = trained / "report"
-    r = sandreg("evaluate", "--weights", str(trained / "run" / "best.pt"), "--data",
-                str(trained / "ds"), "--out", str(out))
+    r = sandreg(
+        "evaluate",
+        "--weights",
+        str(trained / "run" / "best.pt"),
+        "--data",
+        str(trained / "ds"),
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     m = json.loads((out / "metrics.json").read_text())
-    for key in ("n", "median_rel_error", "mae", "mse", "mse_euclidean", "dice", "iou",
-                "coverage"):
+    for key in ("n", "median_rel_error", "mae", "mse", "mse_euclidean", "dice", "iou", "coverage"):
         assert key in m
     assert m["n"] == 6  # the test split of 30 samples
     rows = list(csv.DictReader(open(out / "predictions.csv")))
@@ -53,13 +86,23 @@ def test_evaluate_on_our_split(trained) -> None:
 def test_evaluate_on_cemp_folder(trained, cemp_root) -> None:
     mini = trained / "cemp"
     src = cemp_root / "TEST" / "SEEN"
-    for sub, suffix in (("MAP [BINARY]", ".jpg"), ("COORDINATE [TARGET&GOAL]", ".txt"),
-                        ("PATH [COST]", ".txt")):
+    for sub, suffix in (
+        ("MAP [BINARY]", ".jpg"),
+        ("COORDINATE [TARGET&GOAL]", ".txt"),
+        ("PATH [COST]", ".txt"),
+    ):
         (mini / sub).mkdir(parents=True, exist_ok=True)
         for c in (3, 40, 1100):
             shutil.copy(src / sub / f"{c}{suffix}", mini / sub / f"{c}{suffix}")
-    r = sandreg("evaluate", "--weights", str(trained / "run" / "best.pt"), "--cemp", str(mini),
-                "--out", str(trained / "cemp-report"))
+    r = sandreg(
+        "evaluate",
+        "--weights",
+        str(trained / "run" / "best.pt"),
+        "--cemp",
+        str(mini),
+        "--out",
+        str(trained / "cemp-report"),
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     rows = list(csv.DictReader(open(trained / "cemp-report" / "predictions.csv")))
     assert [int(r["case"]) for r in rows] == [3, 40, 1100]
@@ -67,6 +110,13 @@ def test_evaluate_on_cemp_folder(trained, cemp_root) -> None:
 
 def test_bad_weights_file(tmp_path) -> None:
     (tmp_path / "w.pt").write_bytes(b"garbage")
-    r = sandreg("evaluate", "--weights", str(tmp_path / "w.pt"), "--data", str(tmp_path),
-                "--out", str(tmp_path / "r"))
+    r = sandreg(
+        "evaluate",
+        "--weights",
+        str(tmp_path / "w.pt"),
+        "--data",
+        str(tmp_path),
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert r.returncode == 2 and "w.pt" in r.stderr

@@ -12,8 +12,12 @@ from sandreg.geometry import path_free
 
 
 def _copy_cases(src, dst, cases, with_label=True) -> None:
-    for sub, suffix in (("MAP [BINARY]", ".jpg"), ("COORDINATE [TARGET&GOAL]", ".txt"),
-                        ("PATH [COST]", ".txt"), ("PATH [30PIXEL]", ".jpg")):
+    for sub, suffix in (
+        ("MAP [BINARY]", ".jpg"),
+        ("COORDINATE [TARGET&GOAL]", ".txt"),
+        ("PATH [COST]", ".txt"),
+        ("PATH [30PIXEL]", ".jpg"),
+    ):
         if sub == "PATH [30PIXEL]" and not with_label:
             continue
         (dst / sub).mkdir(parents=True, exist_ok=True)

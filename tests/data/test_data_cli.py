@@ -6,13 +6,26 @@ import sys
 
 
 def sandreg(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sandreg", *args], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "sandreg", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_generate_show_stats(tmp_path) -> None:
-    r = sandreg("data", "generate", "--out", str(tmp_path / "ds"), "--n", "30", "--seed", "1",
-                "--workers", "2", "--shard-size", "10")
+    r = sandreg(
+        "data",
+        "generate",
+        "--out",
+        str(tmp_path / "ds"),
+        "--n",
+        "30",
+        "--seed",
+        "1",
+        "--workers",
+        "2",
+        "--shard-size",
+        "10",
+    )
     assert r.returncode == 0, r.stderr
     assert "30 samples in 3 shards" in r.stdout and "samples/s" in r.stdout
     r = sandreg("data", "show", str(tmp_path / "ds"), "--n", "8", "--out", str(tmp_path / "g.png"))

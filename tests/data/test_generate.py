@@ -31,8 +31,13 @@ def test_two_hundred_samples_have_exact_labels() -> None:
         assert path_length(s.path) == pytest.approx(s.length, rel=1e-9)
         assert path_free(s.occupied, s.path)
         # the whole polyline lies inside the region label
-        pts = np.vstack([a + t * (b - a) for a, b in zip(s.path[:-1], s.path[1:])
-                         for t in np.linspace(0, 1, 50)])
+        pts = np.vstack(
+            [
+                a + t * (b - a)
+                for a, b in zip(s.path[:-1], s.path[1:])
+                for t in np.linspace(0, 1, 50)
+            ]
+        )
         rows = np.clip(pts[:, 1].astype(int), 0, 255)
         cols = np.clip(pts[:, 0].astype(int), 0, 255)
         assert s.region[rows, cols].all()

@@ -20,7 +20,7 @@ SMALL = GeneratorConfig(families=("blocks", "gaps", "maze"))
 
 def test_round_trip_and_byte_identical(tmp_path) -> None:
     a = generate_dataset(tmp_path / "a", 25, seed=4, config=SMALL, shard_size=10, workers=2)
-    b = generate_dataset(tmp_path / "b", 25, seed=4, config=SMALL, shard_size=10, workers=1)
+    generate_dataset(tmp_path / "b", 25, seed=4, config=SMALL, shard_size=10, workers=1)
     assert len(a) == 25 and len(a.manifest["shards"]) == 3
     for f in ("shard-00000.npz", "shard-00001.npz", "shard-00002.npz"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
@@ -31,7 +31,8 @@ def test_round_trip_and_byte_identical(tmp_path) -> None:
     a.verify()
     c = generate_dataset(tmp_path / "c", 25, seed=5, config=SMALL, shard_size=10, workers=1)
     assert (tmp_path / "c" / "shard-00000.npz").read_bytes() != (
-        tmp_path / "a" / "shard-00000.npz").read_bytes()
+        tmp_path / "a" / "shard-00000.npz"
+    ).read_bytes()
     assert c.checksum != a.checksum
 
 
@@ -77,17 +78,43 @@ def test_bad_output_folders(tmp_path) -> None:
 
 def test_unwritable_output_folder_cli(tmp_path) -> None:
     (tmp_path / "f").write_text("x")
-    r = subprocess.run([sys.executable, "-m", "sandreg", "data", "generate", "--out",
-                        str(tmp_path / "f" / "ds"), "--n", "2"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sandreg",
+            "data",
+            "generate",
+            "--out",
+            str(tmp_path / "f" / "ds"),
+            "--n",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and str(tmp_path / "f" / "ds") in r.stderr
 
 
 def test_killed_generation_resumes_to_identical_dataset(tmp_path) -> None:
-    args = ["--n", "48", "--seed", "3", "--families", "blocks,gaps", "--shard-size", "4",
-            "--workers", "1"]
+    args = [
+        "--n",
+        "48",
+        "--seed",
+        "3",
+        "--families",
+        "blocks,gaps",
+        "--shard-size",
+        "4",
+        "--workers",
+        "1",
+    ]
     cmd = [sys.executable, "-m", "sandreg", "data", "generate"]
-    proc = subprocess.Popen([*cmd, "--out", str(tmp_path / "killed"), *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(tmp_path / "killed"), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and len(list((tmp_path / "killed").glob("shard-*.npz"))) < 2:
         time.sleep(0.05)
@@ -99,11 +126,13 @@ def test_killed_generation_resumes_to_identical_dataset(tmp_path) -> None:
     assert doc["status"] == "incomplete"
     with pytest.raises(DataError, match="incomplete"):
         Dataset.open(tmp_path / "killed")
-    r = subprocess.run([*cmd, "--out", str(tmp_path / "killed"), *args], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "killed"), *args], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
-    r = subprocess.run([*cmd, "--out", str(tmp_path / "clean"), *args], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "clean"), *args], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     killed, clean = Dataset.open(tmp_path / "killed"), Dataset.open(tmp_path / "clean")
     assert killed.manifest["shards"] == clean.manifest["shards"]
@@ -118,7 +147,8 @@ def test_ray_executor_on_a_local_cluster(tmp_path, monkeypatch) -> None:
     """Ray's ``local_mode`` is gone from current Ray; a one-node local cluster stands in."""
     pytest.importorskip("ray")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    a = generate_dataset(tmp_path / "ray", 8, seed=2, config=SMALL, shard_size=4,
-                         executor="ray", workers=2)
+    a = generate_dataset(
+        tmp_path / "ray", 8, seed=2, config=SMALL, shard_size=4, executor="ray", workers=2
+    )
     b = generate_dataset(tmp_path / "proc", 8, seed=2, config=SMALL, shard_size=4, workers=1)
     assert a.manifest["shards"] == b.manifest["shards"]

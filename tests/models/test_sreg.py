@@ -53,8 +53,9 @@ def test_loss_equals_hand_computation() -> None:
     p = [0.5, 1 / (1 + math.exp(-2)), 1 / (1 + math.exp(1)), 1 / (1 + math.exp(-1))]
     y = [0, 1, 0, 1]
     bce = -np.mean([yi * math.log(pi) + (1 - yi) * math.log(1 - pi) for pi, yi in zip(p, y)])
-    dice = 1 - 2 * sum(pi * yi for pi, yi in zip(p, y)) / (sum(yi * yi for yi in y)
-                                                          + sum(pi * pi for pi in p))
+    dice = 1 - 2 * sum(pi * yi for pi, yi in zip(p, y)) / (
+        sum(yi * yi for yi in y) + sum(pi * pi for pi in p)
+    )
     mse = (0.5 - 0.8) ** 2
     terms = geometric_loss(out, target, torch.tensor([0.8]), alphas=(1.0, 2.0, 0.5), eps=0.0)
     assert float(terms.bce) == pytest.approx(bce, rel=1e-6)

@@ -19,14 +19,28 @@ TINY = {"encoder_channels": (4, 8, 8, 8, 8), "head_channels": (4, 4, 4, 4), "hea
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
     root = tmp_path_factory.mktemp("data") / "ds"
-    generate_dataset(root, 40, seed=11, config=GeneratorConfig(families=("blocks", "gaps")),
-                     shard_size=20, workers=1)
+    generate_dataset(
+        root,
+        40,
+        seed=11,
+        config=GeneratorConfig(families=("blocks", "gaps")),
+        shard_size=20,
+        workers=1,
+    )
     return str(root)
 
 
 def _cfg(data: str, out, epochs: int) -> TrainConfig:
-    return TrainConfig(data=[data], out=str(out), epochs=epochs, batch_size=8, max_val=8,
-                       precision="fp32", model_overrides=TINY, threads=1)
+    return TrainConfig(
+        data=[data],
+        out=str(out),
+        epochs=epochs,
+        batch_size=8,
+        max_val=8,
+        precision="fp32",
+        model_overrides=TINY,
+        threads=1,
+    )
 
 
 def test_resumed_run_continues_identically(tiny_data, tmp_path) -> None:
@@ -54,11 +68,36 @@ def test_resume_refuses_other_data(tiny_data, tmp_path) -> None:
 def test_ddp_gloo_two_processes(tiny_data, tmp_path) -> None:
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
-           "--master_port=29533", "-m", "sandreg", "train", "--data", tiny_data, "--out",
-           str(out), "--epochs", "1", "--batch-size", "4", "--max-val", "8", "--precision",
-           "fp32", "--threads", "1", "--set", "encoder_channels=[4,8,8,8,8]",
-           "--set", "head_channels=[4,4,4,4]", "--set", "head_hidden=16"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29533",
+        "-m",
+        "sandreg",
+        "train",
+        "--data",
+        tiny_data,
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+        "--max-val",
+        "8",
+        "--precision",
+        "fp32",
+        "--threads",
+        "1",
+        "--set",
+        "encoder_channels=[4,8,8,8,8]",
+        "--set",
+        "head_channels=[4,4,4,4]",
+        "--set",
+        "head_hidden=16",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     doc = read_checkpoint(out / "last.pt")

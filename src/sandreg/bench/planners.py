@@ -75,15 +75,19 @@ def summarise(runs: list[Run]) -> list[Row]:
     for planner, scenario in keys:
         rs = [r for r in runs if r.planner == planner and r.scenario == scenario]
         ok = [r for r in rs if r.success]
-        rows.append(Row(
-            planner=planner, scenario=scenario, runs=len(rs),
-            success_rate=len(ok) / len(rs),
-            samples_per_s=_median([r.samples / r.time_s for r in rs if r.time_s > 0]),
-            first_time_ms=_median([r.first_time_s * 1e3 for r in ok]),
-            first_cost_ratio=_median([r.first_cost_ratio for r in ok]),
-            cost_ratio=_median([r.cost_ratio for r in ok]),
-            time_ms=_median([r.time_s * 1e3 for r in rs]),
-        ))
+        rows.append(
+            Row(
+                planner=planner,
+                scenario=scenario,
+                runs=len(rs),
+                success_rate=len(ok) / len(rs),
+                samples_per_s=_median([r.samples / r.time_s for r in rs if r.time_s > 0]),
+                first_time_ms=_median([r.first_time_s * 1e3 for r in ok]),
+                first_cost_ratio=_median([r.first_cost_ratio for r in ok]),
+                cost_ratio=_median([r.cost_ratio for r in ok]),
+                time_ms=_median([r.time_s * 1e3 for r in rs]),
+            )
+        )
     return rows
 
 
@@ -102,8 +106,15 @@ def _ompl_runner(m: OccupancyMap, step: float) -> Callable[..., Run] | None:
         x, y = state[0], state[1]
         return 0 <= x < w and 0 <= y < h and not occ[int(y), int(x)]
 
-    def run(scenario: str, query: tuple[int, int], start: np.ndarray, goal: np.ndarray,
-            seed: int, budget: int, exact: float) -> Run:
+    def run(
+        scenario: str,
+        query: tuple[int, int],
+        start: np.ndarray,
+        goal: np.ndarray,
+        seed: int,
+        budget: int,
+        exact: float,
+    ) -> Run:
         ou.RNG.setSeed(seed + 1)
         space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)
@@ -137,36 +148,70 @@ def _ompl_runner(m: OccupancyMap, step: float) -> Callable[..., Run] | None:
         elapsed = time.perf_counter() - t0
         ok = ss.getProblemDefinition().hasExactSolution()
         cost = ss.getSolutionPath().length() if ok else math.inf
-        return Run("ompl-rrt-star", scenario, query, seed, bool(ok), int(planner.numIterations()),
-                   elapsed, first[0] if first else math.nan,
-                   (first[1] / exact) if first else math.inf, cost / exact)
+        return Run(
+            "ompl-rrt-star",
+            scenario,
+            query,
+            seed,
+            bool(ok),
+            int(planner.numIterations()),
+            elapsed,
+            first[0] if first else math.nan,
+            (first[1] / exact) if first else math.inf,
+            cost / exact,
+        )
 
     return run
 
 
-def bench_planners(scenarios: list[str], *, n_queries: int = 5, seeds: int = 5,
-                   budget: int = 2000, step_size: float = 8.0, with_ompl: bool = True,
-                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def bench_planners(
+    scenarios: list[str],
+    *,
+    n_queries: int = 5,
+    seeds: int = 5,
+    budget: int = 2000,
+    step_size: float = 8.0,
+    with_ompl: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     runs: list[Run] = []
     for name in scenarios:
         sc = load_scenario(name)
         qs = queries(sc.map, sc.goals, n_queries)
         exact = {q: shortest_path(sc.map.occupied, sc.goals[q[0]], sc.goals[q[1]])[0] for q in qs}
-        planners = {n: get_single_planner(n, step_size=step_size, chunk=32)
-                    for n in list_single_planners()}
+        planners = {
+            n: get_single_planner(n, step_size=step_size, chunk=32) for n in list_single_planners()
+        }
         # warm the compiled code outside the timings
-        planners["rrt-star"].plan(sc.map, sc.goals[qs[0][0]], sc.goals[qs[0][1]],
-                                  rng=np.random.default_rng(0), budget=Budget(50))
+        planners["rrt-star"].plan(
+            sc.map,
+            sc.goals[qs[0][0]],
+            sc.goals[qs[0][1]],
+            rng=np.random.default_rng(0),
+            budget=Budget(50),
+        )
         ompl_run = _ompl_runner(sc.map, step_size) if with_ompl else None
         for q in qs:
             a, b = sc.goals[q[0]], sc.goals[q[1]]
             for seed in range(seeds):
                 for pname, planner in planners.items():
-                    r = planner.plan(sc.map, a, b, rng=np.random.default_rng(seed),
-                                     budget=Budget(budget))
-                    runs.append(Run(pname, name, q, seed, r.success, r.samples, r.time_s,
-                                    r.first_solution_time_s,
-                                    r.first_solution_cost / exact[q], r.cost / exact[q]))
+                    r = planner.plan(
+                        sc.map, a, b, rng=np.random.default_rng(seed), budget=Budget(budget)
+                    )
+                    runs.append(
+                        Run(
+                            pname,
+                            name,
+                            q,
+                            seed,
+                            r.success,
+                            r.samples,
+                            r.time_s,
+                            r.first_solution_time_s,
+                            r.first_solution_cost / exact[q],
+                            r.cost / exact[q],
+                        )
+                    )
                 if ompl_run is not None:
                     runs.append(ompl_run(name, q, a, b, seed, budget, exact[q]))
             if progress:
@@ -175,16 +220,25 @@ def bench_planners(scenarios: list[str], *, n_queries: int = 5, seeds: int = 5,
     ratio = {}
     for name in scenarios:
         ours = next((r for r in rows if r.planner == "rrt-star" and r.scenario == name), None)
-        theirs = next((r for r in rows if r.planner == "ompl-rrt-star" and r.scenario == name),
-                      None)
+        theirs = next(
+            (r for r in rows if r.planner == "ompl-rrt-star" and r.scenario == name), None
+        )
         if ours and theirs:
             ratio[name] = ours.samples_per_s / theirs.samples_per_s
     return {
         "benchmark": "planners",
-        "settings": {"scenarios": scenarios, "queries": n_queries, "seeds": seeds,
-                     "budget": budget, "step_size": step_size},
-        "machine": {"python": platform.python_version(), "processor": platform.processor(),
-                    "platform": platform.platform()},
+        "settings": {
+            "scenarios": scenarios,
+            "queries": n_queries,
+            "seeds": seeds,
+            "budget": budget,
+            "step_size": step_size,
+        },
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor(),
+            "platform": platform.platform(),
+        },
         "rows": [asdict(r) for r in rows],
         "rrt_star_speedup_over_ompl": ratio,
         "runs": [asdict(r) for r in runs],
@@ -192,14 +246,17 @@ def bench_planners(scenarios: list[str], *, n_queries: int = 5, seeds: int = 5,
 
 
 def format_table(doc: dict[str, Any]) -> str:
-    head = (f"{'scenario':9s} {'planner':15s} {'runs':>4s} {'success':>7s} {'samples/s':>10s} "
-            f"{'first ms':>9s} {'first/opt':>9s} {'final/opt':>9s} {'time ms':>8s}")
+    head = (
+        f"{'scenario':9s} {'planner':15s} {'runs':>4s} {'success':>7s} {'samples/s':>10s} "
+        f"{'first ms':>9s} {'first/opt':>9s} {'final/opt':>9s} {'time ms':>8s}"
+    )
     lines = [head, "-" * len(head)]
     for r in doc["rows"]:
         lines.append(
             f"{r['scenario']:9s} {r['planner']:15s} {r['runs']:4d} {r['success_rate']:7.0%} "
             f"{r['samples_per_s']:10.0f} {r['first_time_ms']:9.2f} {r['first_cost_ratio']:9.3f} "
-            f"{r['cost_ratio']:9.3f} {r['time_ms']:8.1f}")
+            f"{r['cost_ratio']:9.3f} {r['time_ms']:8.1f}"
+        )
     for name, x in doc["rrt_star_speedup_over_ompl"].items():
         lines.append(f"{name}: our RRT* runs {x:.1f}x OMPL's RRT* samples/s (same queries)")
     return "\n".join(lines)

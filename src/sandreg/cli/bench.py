@@ -31,10 +31,15 @@ def _planners(args: argparse.Namespace) -> int:
     from sandreg.bench.planners import bench_planners, format_table
 
     check_writable(args.json)
-    doc = bench_planners([s.strip() for s in args.scenarios.split(",") if s.strip()],
-                         n_queries=args.queries, seeds=args.seeds, budget=args.budget,
-                         step_size=args.step_size, with_ompl=not args.no_ompl,
-                         progress=lambda s: print(f"  {s}", file=sys.stderr))
+    doc = bench_planners(
+        [s.strip() for s in args.scenarios.split(",") if s.strip()],
+        n_queries=args.queries,
+        seeds=args.seeds,
+        budget=args.budget,
+        step_size=args.step_size,
+        with_ompl=not args.no_ompl,
+        progress=lambda s: print(f"  {s}", file=sys.stderr),
+    )
     print(format_table(doc))
     with atomic_open(args.json) as fh:
         json.dump(doc, fh, indent=1)

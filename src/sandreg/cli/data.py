@@ -28,14 +28,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--n", type=int, default=16000, help="number of samples (default 16000)")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    g.add_argument("--families", default=",".join(list_families()),
-                   help=f"comma-separated mix of: {', '.join(list_families())} (default: all)")
-    g.add_argument("--band", type=float, default=DEFAULT_BAND_PX,
-                   help=f"region label width in px (default {DEFAULT_BAND_PX:g})")
+    g.add_argument(
+        "--families",
+        default=",".join(list_families()),
+        help=f"comma-separated mix of: {', '.join(list_families())} (default: all)",
+    )
+    g.add_argument(
+        "--band",
+        type=float,
+        default=DEFAULT_BAND_PX,
+        help=f"region label width in px (default {DEFAULT_BAND_PX:g})",
+    )
     g.add_argument("--size", type=int, default=256, help="map side in px (default 256)")
     g.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE)
-    g.add_argument("--executor", choices=list_executors(), default="process",
-                   help="process pool (default) or Ray (pip install 'sandreg[cluster]')")
+    g.add_argument(
+        "--executor",
+        choices=list_executors(),
+        default="process",
+        help="process pool (default) or Ray (pip install 'sandreg[cluster]')",
+    )
     g.set_defaults(_action=_generate)
 
     c = sub.add_parser("import-cemp", help="convert a CEMP split folder to our format")
@@ -56,8 +67,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     t = sub.add_parser("stats", help="counts per family and split; length/detour histograms")
     t.add_argument("dir", metavar="DIR")
-    t.add_argument("--out", metavar="FOLDER", default=None,
-                   help="where to write stats.json and the histogram PNGs (default: DIR)")
+    t.add_argument(
+        "--out",
+        metavar="FOLDER",
+        default=None,
+        help="where to write stats.json and the histogram PNGs (default: DIR)",
+    )
     t.set_defaults(_action=_stats)
 
 
@@ -69,8 +84,13 @@ class _Progress:
     def __init__(self, total: int, desc: str) -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=total, desc=desc, unit="sample", file=sys.stderr,
-                        disable=not sys.stderr.isatty() and os.environ.get("SANDREG_PROGRESS") != "1")
+        self.bar = tqdm(
+            total=total,
+            desc=desc,
+            unit="sample",
+            file=sys.stderr,
+            disable=not sys.stderr.isatty() and os.environ.get("SANDREG_PROGRESS") != "1",
+        )
 
     def __call__(self, done: int) -> None:
         self.bar.update(done - self.bar.n)
@@ -93,9 +113,16 @@ def _generate(args: argparse.Namespace) -> int:
     config = GeneratorConfig(size=args.size, families=families, band_px=args.band)
     bar = _Progress(args.n, "generate")
     try:
-        ds = generate_dataset(args.out, args.n, seed=args.seed, config=config,
-                              shard_size=args.shard_size, workers=args.workers,
-                              executor=args.executor, progress=bar)
+        ds = generate_dataset(
+            args.out,
+            args.n,
+            seed=args.seed,
+            config=config,
+            shard_size=args.shard_size,
+            workers=args.workers,
+            executor=args.executor,
+            progress=bar,
+        )
     finally:
         bar.close()
     _report(ds)
@@ -108,8 +135,14 @@ def _import_cemp(args: argparse.Namespace) -> int:
     n = len(CempSplit(args.split))
     bar = _Progress(n, "import")
     try:
-        ds = export_cemp(args.split, args.out, band_px=args.band, shard_size=args.shard_size,
-                         workers=args.workers, progress=bar)
+        ds = export_cemp(
+            args.split,
+            args.out,
+            band_px=args.band,
+            shard_size=args.shard_size,
+            workers=args.workers,
+            progress=bar,
+        )
     finally:
         bar.close()
     _report(ds)
@@ -150,10 +183,15 @@ def _stats(args: argparse.Namespace) -> int:
     if "reference_over_exact" in st:
         r = st["reference_over_exact"]
         print("RRT*/exact   " + "  ".join(f"{k} {v:g}" for k, v in r.items()))
-    save_histogram(arrays["length"], out / "length_hist.png", title="exact path length",
-                   xlabel="length (px)")
-    save_histogram(arrays["detour"], out / "detour_hist.png",
-                   title="detour = length / straight-line distance", xlabel="detour")
+    save_histogram(
+        arrays["length"], out / "length_hist.png", title="exact path length", xlabel="length (px)"
+    )
+    save_histogram(
+        arrays["detour"],
+        out / "detour_hist.png",
+        title="detour = length / straight-line distance",
+        xlabel="detour",
+    )
     with atomic_open(out / "stats.json") as fh:
         json.dump(st, fh, indent=1)
     print(f"wrote {out / 'stats.json'}, length_hist.png, detour_hist.png")

@@ -14,9 +14,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="checkpoint (default: the shipped weights)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", metavar="DIR", help="a sandreg dataset folder")
-    src.add_argument("--cemp", metavar="SPLIT_FOLDER", help="e.g. ../shared/datasets/cemp/TEST/SEEN")
-    p.add_argument("--split", choices=("train", "val", "test", "all"), default="test",
-                   help="with --data: which split (default test)")
+    src.add_argument(
+        "--cemp", metavar="SPLIT_FOLDER", help="e.g. ../shared/datasets/cemp/TEST/SEEN"
+    )
+    p.add_argument(
+        "--split",
+        choices=("train", "val", "test", "all"),
+        default="test",
+        help="with --data: which split (default test)",
+    )
     p.add_argument("--out", required=True, metavar="REPORT_DIR")
     p.add_argument("--max", type=int, default=None, help="evaluate at most this many cases")
     p.add_argument("--device", default="cpu")
@@ -32,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
     from sandreg.models.inference import Predictor
 
     model = load_model(args.weights, device=args.device)
-    predictor = Predictor(model, device=args.device, precision=args.precision,
-                          batch_size=args.batch_size)
+    predictor = Predictor(
+        model, device=args.device, precision=args.precision, batch_size=args.batch_size
+    )
     skipped: list[dict[str, object]] = []
     if args.cemp:
         from sandreg.data.cemp import CempSplit, UnreachableCase
@@ -61,18 +68,29 @@ def run(args: argparse.Namespace) -> int:
         source = {"data": str(args.data), "split": args.split, "data_checksum": ds.checksum}
     ev = evaluate_samples(predictor, samples, batch_size=args.batch_size)
     ev.skipped = skipped
-    info = {"weights": str(args.weights or shipped_weights_path()), "precision":
-            predictor.precision, **source}
+    info = {
+        "weights": str(args.weights or shipped_weights_path()),
+        "precision": predictor.precision,
+        **source,
+    }
     m = write_report(ev, args.out, info=info)
     print(f"cases             {m['n']} (skipped {len(skipped)})")
-    print(f"median rel error  {m['median_rel_error']:.2%}   (straight line "
-          f"{m['median_rel_error_euclidean']:.2%})")
-    print(f"MAE / MSE         {m['mae']:.2f} px / {m['mse']:.1f} px^2   (straight line "
-          f"{m['mae_euclidean']:.2f} / {m['mse_euclidean']:.1f}; ratio "
-          f"{m['mse_ratio_to_euclidean']:.3f})")
+    print(
+        f"median rel error  {m['median_rel_error']:.2%}   (straight line "
+        f"{m['median_rel_error_euclidean']:.2%})"
+    )
+    print(
+        f"MAE / MSE         {m['mae']:.2f} px / {m['mse']:.1f} px^2   (straight line "
+        f"{m['mae_euclidean']:.2f} / {m['mse_euclidean']:.1f}; ratio "
+        f"{m['mse_ratio_to_euclidean']:.3f})"
+    )
     print(f"Dice / IoU        {m['dice']:.3f} / {m['iou']:.3f}")
-    print(f"coverage          {m['coverage']:.1%} of the exact path inside the region "
-          f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)")
-    print(f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({predictor.precision})")
+    print(
+        f"coverage          {m['coverage']:.1%} of the exact path inside the region "
+        f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"
+    )
+    print(
+        f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({predictor.precision})"
+    )
     print(f"wrote {args.out}/metrics.json, predictions.csv, lengths.png, regions.png")
     return 0

@@ -80,8 +80,11 @@ def _ray_executor(
     started = False
     if not ray.is_initialized():
         # Joins the cluster named by RAY_ADDRESS when set, else starts a one-node local one.
-        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers,
-                 include_dashboard=False, log_to_driver=False)
+        ray.init(
+            num_cpus=None if os.environ.get("RAY_ADDRESS") else workers,
+            include_dashboard=False,
+            log_to_driver=False,
+        )
         started = True
     try:
         remote = ray.remote(fn)
@@ -117,8 +120,12 @@ def build_shard(task: Task) -> ShardResult:
     """Make and write one shard covering source positions [first, first + count)."""
     kind, root, i, first, count, spec = task
     samples, skipped = _samples_of(kind, first, count, spec)
-    digest = write_shard(Path(root) / shard_name(i), samples, span=(first, count),
-                         skipped=[d["case"] for d in skipped])
+    digest = write_shard(
+        Path(root) / shard_name(i),
+        samples,
+        span=(first, count),
+        skipped=[d["case"] for d in skipped],
+    )
     fams = dict(collections.Counter(s.family for s in samples))
     return i, digest, len(samples), fams, skipped
 
@@ -163,11 +170,16 @@ def generate_dataset(
         DataError: the folder holds something else (another dataset, other files).
     """
     config = config or GeneratorConfig()
-    params = {"generator_version": GENERATOR_VERSION, "n": int(n), "shard_size": int(shard_size),
-              "config": config.to_dict()}
+    params = {
+        "generator_version": GENERATOR_VERSION,
+        "n": int(n),
+        "shard_size": int(shard_size),
+        "config": config.to_dict(),
+    }
     spec = {"config": config.to_dict(), "seed": int(seed)}
-    return _build(Path(out), "generate", params, spec, int(seed), n, shard_size, executor,
-                  workers, progress)
+    return _build(
+        Path(out), "generate", params, spec, int(seed), n, shard_size, executor, workers, progress
+    )
 
 
 def export_cemp(
@@ -187,12 +199,14 @@ def export_cemp(
     """
     split = CempSplit(split_folder)
     n = len(split)
-    params = {"generator_version": GENERATOR_VERSION, "n": n, "shard_size": int(shard_size),
-              "source": {"cemp": str(Path(split_folder).resolve()), "size": size,
-                         "band_px": band_px}}
+    params = {
+        "generator_version": GENERATOR_VERSION,
+        "n": n,
+        "shard_size": int(shard_size),
+        "source": {"cemp": str(Path(split_folder).resolve()), "size": size, "band_px": band_px},
+    }
     spec = {"folder": str(split.folder), "size": int(size), "band_px": float(band_px)}
-    return _build(Path(out), "cemp", params, spec, -1, n, shard_size, executor, workers,
-                  progress)
+    return _build(Path(out), "cemp", params, spec, -1, n, shard_size, executor, workers, progress)
 
 
 def _build(
@@ -212,7 +226,9 @@ def _build(
     if shard_size < 1:
         raise ValueError(f"shard_size must be >= 1, got {shard_size}")
     if executor not in _EXECUTORS:
-        raise DataError(f"unknown executor {executor!r}; choose from: {', '.join(list_executors())}")
+        raise DataError(
+            f"unknown executor {executor!r}; choose from: {', '.join(list_executors())}"
+        )
     _prepare_folder(root)
     manifest_path = root / "manifest.json"
     if manifest_path.exists():
@@ -225,12 +241,20 @@ def _build(
     else:
         others = [p.name for p in root.iterdir() if not p.name.startswith(".shard-")]
         if others:
-            raise DataError(f"output folder {root} is not empty and is not a sandreg dataset "
-                            f"(found {others[0]})")
+            raise DataError(
+                f"output folder {root} is not empty and is not a sandreg dataset "
+                f"(found {others[0]})"
+            )
     n_shards = (n + shard_size - 1) // shard_size
     ranges = [(i, i * shard_size, min(shard_size, n - i * shard_size)) for i in range(n_shards)]
-    doc: dict[str, Any] = {"format": FORMAT, "status": "incomplete", "seed": int(seed),
-                           "params": params, "n": int(n), "shards": []}
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "status": "incomplete",
+        "seed": int(seed),
+        "params": params,
+        "n": int(n),
+        "shards": [],
+    }
     write_manifest(root, doc)
     for stale in root.glob(".shard-*"):  # temporary files of a killed run
         stale.unlink()
@@ -243,13 +267,16 @@ def _build(
             try:
                 shard = Shard.load(path)
                 if shard.span == (first, count):
-                    fams = collections.Counter(str(f) for f in shard.a["family"])
-                    skipped = [{"case": int(c), "reason": "skipped in an earlier run"}
-                               for c in shard.a.get("skipped", [])]
-                    results[i] = (i, sha256_file(path), len(shard), dict(fams), skipped)
+                    counts = collections.Counter(str(f) for f in shard.a["family"])
+                    skipped = [
+                        {"case": int(c), "reason": "skipped in an earlier run"}
+                        for c in shard.a.get("skipped", [])
+                    ]
+                    results[i] = (i, sha256_file(path), len(shard), dict(counts), skipped)
                     continue
-                log.warning("rebuilding %s: it covers %s, expected %s", path, shard.span,
-                            (first, count))
+                log.warning(
+                    "rebuilding %s: it covers %s, expected %s", path, shard.span, (first, count)
+                )
             except DataError as exc:
                 log.warning("rebuilding %s: %s", path, exc)
         todo.append((kind, str(root), i, first, count, spec))
@@ -265,13 +292,22 @@ def _build(
     elapsed = time.perf_counter() - t0
 
     families: collections.Counter[str] = collections.Counter()
-    shards, skipped_all, position = [], [], 0
+    shards: list[dict[str, Any]] = []
+    skipped_all: list[dict[str, Any]] = []
+    position = 0
     for i, first, count in ranges:
         _, digest, written, fams, skipped = results[i]
         families.update(fams)
         skipped_all.extend(skipped)
-        shards.append({"file": shard_name(i), "first": position, "count": written,
-                       "span": [first, count], "sha256": digest})
+        shards.append(
+            {
+                "file": shard_name(i),
+                "first": position,
+                "count": written,
+                "span": [first, count],
+                "sha256": digest,
+            }
+        )
         position += written
     n = position
     splits = collections.Counter(split_of(k) for k in range(n))
@@ -282,9 +318,12 @@ def _build(
         shards=shards,
         splits={"rule": SPLIT_RULE, "counts": {s: splits[s] for s in ("train", "val", "test")}},
         families=dict(sorted(families.items())),
-        build={"seconds_last_run": round(elapsed, 3), "samples_last_run": sum(t[4] for t in todo),
-               "workers": workers or os.cpu_count(), "executor": executor},
+        build={
+            "seconds_last_run": round(elapsed, 3),
+            "samples_last_run": sum(t[4] for t in todo),
+            "workers": workers or os.cpu_count(),
+            "executor": executor,
+        },
     )
     write_manifest(root, doc)
     return Dataset.open(root)
-

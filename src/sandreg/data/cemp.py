@@ -155,8 +155,10 @@ def _nearest_free_centre(occ: NDArray[np.bool_], p: NDArray[np.float64]) -> NDAr
     if 0 <= r < occ.shape[0] and 0 <= c < occ.shape[1] and not occ[r, c]:
         return p
     _, (rr, cc) = ndimage.distance_transform_edt(occ, return_indices=True)
-    r2, c2 = int(rr[min(max(r, 0), occ.shape[0] - 1), min(max(c, 0), occ.shape[1] - 1)]), int(
-        cc[min(max(r, 0), occ.shape[0] - 1), min(max(c, 0), occ.shape[1] - 1)])
+    r2, c2 = (
+        int(rr[min(max(r, 0), occ.shape[0] - 1), min(max(c, 0), occ.shape[1] - 1)]),
+        int(cc[min(max(r, 0), occ.shape[0] - 1), min(max(c, 0), occ.shape[1] - 1)]),
+    )
     return np.array([c2 + 0.5, r2 + 0.5])
 
 
@@ -168,9 +170,12 @@ def to_sample(c: CempCase, *, size: int = 256, band_px: float = DEFAULT_BAND_PX)
         labels8, _ = ndimage.label(~c.occupied, structure=np.ones((3, 3)))
         r0, c0 = int(c.start[1]), int(c.start[0])
         r1, c1 = int(c.goal[1]), int(c.goal[0])
-        how = ("they meet only through points where obstacle pixels touch diagonally, "
-               "which sandreg's collision rules forbid"
-               if labels8[r0, c0] == labels8[r1, c1] > 0 else "not even 8-connected")
+        how = (
+            "they meet only through points where obstacle pixels touch diagonally, "
+            "which sandreg's collision rules forbid"
+            if labels8[r0, c0] == labels8[r1, c1] > 0
+            else "not even 8-connected"
+        )
         raise UnreachableCase(f"CEMP case {c.case}: the goals are not connected: {how}")
     occ, scale = resize_nearest(c.occupied, size)
     start = _nearest_free_centre(occ, c.start * scale)

@@ -6,6 +6,7 @@ space, black obstacles, the start a red disc and the goal a blue disc (paper Fig
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,7 +77,9 @@ def _pixel_centres(shape: tuple[int, int]) -> tuple[NDArray[np.float64], NDArray
     return xs + 0.5, ys + 0.5
 
 
-def disc_mask(shape: tuple[int, int], centre: NDArray[np.float64], radius: float) -> NDArray[np.bool_]:
+def disc_mask(
+    shape: tuple[int, int], centre: NDArray[np.float64], radius: float
+) -> NDArray[np.bool_]:
     """Pixels whose centre lies within ``radius`` of ``centre``."""
     x, y = _pixel_centres(shape)
     return np.hypot(x - centre[0], y - centre[1]) <= radius
@@ -106,7 +109,7 @@ def band_mask(shape: tuple[int, int], path: NDArray[np.float64], width: float) -
     pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 1:
         pts = np.vstack([pts, pts])
-    for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:]):
+    for (ax, ay), (bx, by) in itertools.pairwise(pts):
         dx, dy = bx - ax, by - ay
         denom = dx * dx + dy * dy
         if denom == 0:

@@ -111,7 +111,9 @@ def encode_shard(samples: Sequence[Sample]) -> dict[str, NDArray[Any]]:
 
 
 def write_shard(
-    path: Path, samples: Sequence[Sample], span: tuple[int, int] | None = None,
+    path: Path,
+    samples: Sequence[Sample],
+    span: tuple[int, int] | None = None,
     skipped: Sequence[int] = (),
 ) -> str:
     """Write one shard atomically; returns its SHA-256.
@@ -124,7 +126,7 @@ def write_shard(
     arrays["skipped"] = np.array(list(skipped), dtype=np.int64)
     with atomic_path(path, suffix=".npz") as tmp:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)  # zip entries carry a fixed timestamp
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # fixed zip timestamps
         digest = sha256_file(tmp)
     return digest
 
@@ -150,8 +152,16 @@ class Shard:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError, EOFError, KeyError) as exc:
             raise DataError(f"dataset shard is corrupted: {path}: {exc}") from None
-        missing = {"occupied", "region", "start", "goal", "length", "path_points",
-                   "path_offsets", "shape"} - set(arrays)
+        missing = {
+            "occupied",
+            "region",
+            "start",
+            "goal",
+            "length",
+            "path_points",
+            "path_offsets",
+            "shape",
+        } - set(arrays)
         if missing:
             raise DataError(f"dataset shard {path} lacks fields: {', '.join(sorted(missing))}")
         return cls(path, arrays)
@@ -204,8 +214,14 @@ def write_manifest(root: Path, doc: dict[str, Any]) -> None:
 
 def manifest_checksum(doc: dict[str, Any]) -> str:
     """A digest of a dataset's identity: parameters and shard checksums."""
-    key = json.dumps({"params": doc.get("params"), "seed": doc.get("seed"),
-                      "shards": [s["sha256"] for s in doc.get("shards", [])]}, sort_keys=True)
+    key = json.dumps(
+        {
+            "params": doc.get("params"),
+            "seed": doc.get("seed"),
+            "shards": [s["sha256"] for s in doc.get("shards", [])],
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(key.encode()).hexdigest()
 
 
@@ -246,8 +262,10 @@ class Dataset:
             info = self.manifest["shards"][i]
             shard = Shard.load(self.root / info["file"], info["sha256"])
             if len(shard) != info["count"]:
-                raise DataError(f"dataset shard {shard.path} holds {len(shard)} samples, "
-                                f"the manifest says {info['count']}")
+                raise DataError(
+                    f"dataset shard {shard.path} holds {len(shard)} samples, "
+                    f"the manifest says {info['count']}"
+                )
             if len(self._cache) >= 4:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[i] = shard

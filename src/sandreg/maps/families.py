@@ -9,7 +9,7 @@ every two free points are mutually reachable.
 | ``blocks`` | 6-22 axis-aligned rectangles, sides 8-56 px |
 | ``gaps`` | 1-3 full-length walls (5-9 px thick), each with 1-3 gaps of 10-30 px |
 | ``gaps_and_blocks`` | ``gaps`` plus 4-12 rectangles that never close a gap |
-| ``bugtrap`` | one U-shaped trap (sides 60-150 px, 5-8 px thick, opening in any direction) and 0-6 blocks |
+| ``bugtrap`` | one U-shaped trap (sides 60-150 px, 5-8 px thick, open on one side), 0-6 blocks |
 | ``multi_bugtrap`` | 2-4 smaller traps (40-100 px) and 0-4 blocks |
 | ``narrow`` | 2-4 thick walls (10-24 px) with 1-2 narrow passages (4-8 px) each |
 | ``maze`` | a perfect maze on a grid of 5-8 cells a side, walls 4-8 px, 0-6 extra openings |
@@ -77,8 +77,12 @@ def _rect(occ: NDArray[np.bool_], rng: np.random.Generator, lo: int, hi: int) ->
 
 
 def _wall_with_gaps(
-    occ: NDArray[np.bool_], rng: np.random.Generator, thick: int, n_gaps: int,
-    gap_lo: int, gap_hi: int,
+    occ: NDArray[np.bool_],
+    rng: np.random.Generator,
+    thick: int,
+    n_gaps: int,
+    gap_lo: int,
+    gap_hi: int,
 ) -> NDArray[np.bool_]:
     """Add a full-length wall; returns the mask of its gaps."""
     size = occ.shape[0]
@@ -111,8 +115,14 @@ def blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
 def gaps(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
     for _ in range(int(rng.integers(1, 4))):
-        _wall_with_gaps(occ, rng, _s(size, int(rng.integers(5, 10))), int(rng.integers(1, 4)),
-                        _s(size, 10), _s(size, 30))
+        _wall_with_gaps(
+            occ,
+            rng,
+            _s(size, int(rng.integers(5, 10))),
+            int(rng.integers(1, 4)),
+            _s(size, 10),
+            _s(size, 30),
+        )
     return occ
 
 
@@ -121,8 +131,14 @@ def gaps_and_blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.boo
     occ = np.zeros((size, size), dtype=bool)
     gap_mask = np.zeros_like(occ)
     for _ in range(int(rng.integers(1, 3))):
-        gap_mask |= _wall_with_gaps(occ, rng, _s(size, int(rng.integers(5, 10))),
-                                    int(rng.integers(1, 4)), _s(size, 10), _s(size, 30))
+        gap_mask |= _wall_with_gaps(
+            occ,
+            rng,
+            _s(size, int(rng.integers(5, 10))),
+            int(rng.integers(1, 4)),
+            _s(size, 10),
+            _s(size, 30),
+        )
     keep_clear = ndimage.binary_dilation(gap_mask, iterations=_s(size, 6))
     for _ in range(int(rng.integers(4, 13))):
         trial = occ.copy()
@@ -178,8 +194,14 @@ def multi_bugtrap(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_
 def narrow(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
     for _ in range(int(rng.integers(2, 5))):
-        _wall_with_gaps(occ, rng, _s(size, int(rng.integers(10, 25))), int(rng.integers(1, 3)),
-                        _s(size, 4), _s(size, 8))
+        _wall_with_gaps(
+            occ,
+            rng,
+            _s(size, int(rng.integers(10, 25))),
+            int(rng.integers(1, 3)),
+            _s(size, 4),
+            _s(size, 8),
+        )
     return occ
 
 
@@ -196,8 +218,11 @@ def maze(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     seen[stack[0]] = True
     while stack:  # randomized depth-first search: a perfect maze
         r, c = stack[-1]
-        nbrs = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
-                if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]]
+        nbrs = [
+            (r + dr, c + dc)
+            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
+            if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]
+        ]
         if not nbrs:
             stack.pop()
             continue

@@ -6,8 +6,9 @@ import torch
 from torch import nn
 
 
-def conv_bn_act(c_in: int, c_out: int, *, stride: int = 1, dropout: float = 0.0,
-                slope: float = 0.01) -> nn.Sequential:
+def conv_bn_act(
+    c_in: int, c_out: int, *, stride: int = 1, dropout: float = 0.0, slope: float = 0.01
+) -> nn.Sequential:
     """3x3 convolution, batch norm, (dropout,) LeakyReLU."""
     layers: list[nn.Module] = [
         nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1, bias=False),
@@ -23,8 +24,9 @@ class EncodeBlock(nn.Sequential):
     """Feature-encode block: two 3x3 convolutions, each with batch norm, dropout, LeakyReLU."""
 
     def __init__(self, c_in: int, c_out: int, dropout: float = 0.0) -> None:
-        super().__init__(conv_bn_act(c_in, c_out, dropout=dropout),
-                         conv_bn_act(c_out, c_out, dropout=dropout))
+        super().__init__(
+            conv_bn_act(c_in, c_out, dropout=dropout), conv_bn_act(c_out, c_out, dropout=dropout)
+        )
 
 
 class Downsample(nn.Sequential):
@@ -65,7 +67,8 @@ class DecodeBlock(nn.Module):
 
 
 class FeatureExtract(nn.Sequential):
-    """Regression feature-extract block: 3x3 conv (stride 1), batch norm, LeakyReLU, 2x2 max pool."""
+    """Regression feature-extract block: 3x3 conv (stride 1), batch norm, LeakyReLU,
+    2x2 max pooling."""
 
     def __init__(self, c_in: int, c_out: int) -> None:
         super().__init__(conv_bn_act(c_in, c_out), nn.MaxPool2d(2))

@@ -29,8 +29,12 @@ def shipped_weights_path() -> Path:
 
 def save_checkpoint(path: str | os.PathLike[str], model: SRegNet, **extra: Any) -> None:
     """Save ``model`` (name, config, state) and any ``extra`` entries, atomically."""
-    doc = {"model_name": model.model_name, "config": model.config.to_dict(),
-           "state_dict": model.state_dict(), **extra}
+    doc = {
+        "model_name": model.model_name,
+        "config": model.config.to_dict(),
+        "state_dict": model.state_dict(),
+        **extra,
+    }
     with atomic_path(path, suffix=".pt") as tmp:
         torch.save(doc, tmp)
 
@@ -57,14 +61,22 @@ def load_model(path: str | os.PathLike[str] | None = None, *, device: str = "cpu
     return model.to(device).eval()
 
 
-def export_weights(src: str | os.PathLike[str], dst: str | os.PathLike[str],
-                   *, half: bool = True, **info: Any) -> None:
+def export_weights(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str], *, half: bool = True, **info: Any
+) -> None:
     """Strip a training checkpoint to name, config and (fp16) weights for shipping."""
     doc = read_checkpoint(src)
-    state = {k: (v.half() if half and v.is_floating_point() else v)
-             for k, v in doc["state_dict"].items()}
-    out = {"model_name": doc["model_name"], "config": doc["config"], "state_dict": state,
-           "info": {**{k: doc[k] for k in ("epoch", "data_checksum", "train_config")
-                       if k in doc}, **info}}
+    state = {
+        k: (v.half() if half and v.is_floating_point() else v) for k, v in doc["state_dict"].items()
+    }
+    out = {
+        "model_name": doc["model_name"],
+        "config": doc["config"],
+        "state_dict": state,
+        "info": {
+            **{k: doc[k] for k in ("epoch", "data_checksum", "train_config") if k in doc},
+            **info,
+        },
+    }
     with atomic_path(dst, suffix=".pt") as tmp:
         torch.save(out, tmp)

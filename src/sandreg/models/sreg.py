@@ -112,8 +112,12 @@ class RegressionHead(nn.Module):
             c_prev = c
         self.features = nn.Sequential(*layers)
         side = input_size // 2 ** len(channels)
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(c_prev * side * side, hidden),
-                                nn.ReLU(inplace=True), nn.Linear(hidden, 1))
+        self.fc = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(c_prev * side * side, hidden),
+            nn.ReLU(inplace=True),
+            nn.Linear(hidden, 1),
+        )
 
     def forward(self, region: torch.Tensor) -> torch.Tensor:
         return self.fc(self.features(region)).squeeze(1)
@@ -152,8 +156,13 @@ PRESETS: dict[str, SRegConfig] = {
     "paper": SRegConfig(),
     # shipped on CPU: base-16 encoder run at half resolution (the 256x256 input is average-
     # pooled to 128x128, the region upsampled back), a narrow regression head (8x8x32 -> 256)
-    "compact": SRegConfig(encoder_channels=(16, 32, 64, 128, 256), dropout=0.05,
-                          head_channels=(16, 32, 64, 32), head_hidden=256, input_downsample=2),
+    "compact": SRegConfig(
+        encoder_channels=(16, 32, 64, 128, 256),
+        dropout=0.05,
+        head_channels=(16, 32, 64, 32),
+        head_hidden=256,
+        input_downsample=2,
+    ),
 }
 
 
@@ -203,8 +212,9 @@ class SRegNet(nn.Module):
         # detach_region: the length loss trains the regression head only, not the decoder
         length = self.reg_head(region_in.detach() if c.detach_region else region_in)
         if d > 1:
-            logits = nn.functional.interpolate(logits, scale_factor=d, mode="bilinear",
-                                               align_corners=False)
+            logits = nn.functional.interpolate(
+                logits, scale_factor=d, mode="bilinear", align_corners=False
+            )
         return SRegOutput(logits, torch.sigmoid(logits), length)
 
     def n_parameters(self) -> int:

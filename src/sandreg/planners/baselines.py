@@ -23,10 +23,16 @@ def failed_pair_cost(occupancy: OccupancyMap, m: int) -> float:
     return 10.0 * occupancy.diagonal * m
 
 
-def finish_tour(name: str, goals: NDArray[np.float64], weights: NDArray[np.float64],
-                legs_by_pair: dict[tuple[int, int], NDArray[np.float64]], order: list[int],
-                timings: dict[str, float], samples: int, missing: list[tuple[int, int]]
-                ) -> TourResult:
+def finish_tour(
+    name: str,
+    goals: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    legs_by_pair: dict[tuple[int, int], NDArray[np.float64]],
+    order: list[int],
+    timings: dict[str, float],
+    samples: int,
+    missing: list[tuple[int, int]],
+) -> TourResult:
     """Assemble a TourResult from the legs along ``order`` (reversing where needed)."""
     legs, absent = [], []
     for a, b in itertools.pairwise(order):
@@ -41,14 +47,32 @@ def finish_tour(name: str, goals: NDArray[np.float64], weights: NDArray[np.float
     if missing:
         note = "no path found for pairs " + ", ".join(f"{a}-{b}" for a, b in missing)
     if absent:
-        msg = "the tour needs legs that were not found: " + ", ".join(f"{a}-{b}" for a, b in
-                                                                       absent)
-        return failed_result(name, goals, weights, timings, msg, order=order,
-                             missing_pairs=sorted(set(missing) | set(absent)), samples=samples)
+        msg = "the tour needs legs that were not found: " + ", ".join(f"{a}-{b}" for a, b in absent)
+        return failed_result(
+            name,
+            goals,
+            weights,
+            timings,
+            msg,
+            order=order,
+            missing_pairs=sorted(set(missing) | set(absent)),
+            samples=samples,
+        )
     path = stitch(legs)
-    return TourResult(planner=name, success=True, goals=goals, order=order, legs=legs, path=path,
-                      cost=path_length(path), weights=weights, timings=timings, samples=samples,
-                      message=note, missing_pairs=missing)
+    return TourResult(
+        planner=name,
+        success=True,
+        goals=goals,
+        order=order,
+        legs=legs,
+        path=path,
+        cost=path_length(path),
+        weights=weights,
+        timings=timings,
+        samples=samples,
+        message=note,
+        missing_pairs=missing,
+    )
 
 
 @register_planner("rrt-star")
@@ -63,14 +87,16 @@ class AllPairsRRTStar:
 
     name = "rrt-star"
 
-    def __init__(self, max_samples: int = 2000, step_size: float = 8.0,
-                 tour_method: str = "lkh") -> None:
+    def __init__(
+        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
+    ) -> None:
         self.budget = Budget(max_samples)
         self.rrt = RRTStar(step_size=step_size)
         self.tour_method = tour_method
 
-    def plan(self, occupancy: OccupancyMap, goals: NDArray[np.float64], *,
-             rng: np.random.Generator) -> TourResult:
+    def plan(
+        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+    ) -> TourResult:
         m = len(goals)
         t0 = time.perf_counter()
         weights = np.zeros((m, m))
@@ -90,8 +116,7 @@ class AllPairsRRTStar:
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
-        return finish_tour(self.name, goals, weights, legs, tour.order, timings, samples,
-                           missing)
+        return finish_tour(self.name, goals, weights, legs, tour.order, timings, samples, missing)
 
 
 @register_planner("euclidean-rrt-star")
@@ -100,14 +125,16 @@ class EuclideanRRTStar:
 
     name = "euclidean-rrt-star"
 
-    def __init__(self, max_samples: int = 2000, step_size: float = 8.0,
-                 tour_method: str = "lkh") -> None:
+    def __init__(
+        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
+    ) -> None:
         self.budget = Budget(max_samples)
         self.rrt = RRTStar(step_size=step_size)
         self.tour_method = tour_method
 
-    def plan(self, occupancy: OccupancyMap, goals: NDArray[np.float64], *,
-             rng: np.random.Generator) -> TourResult:
+    def plan(
+        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+    ) -> TourResult:
         t0 = time.perf_counter()
         weights = np.hypot(*(goals[:, None] - goals[None]).transpose(2, 0, 1))
         t1 = time.perf_counter()

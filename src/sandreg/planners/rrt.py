@@ -81,26 +81,25 @@ class PlanResult:
 
 @njit(cache=True, inline="always")
 def _fx(v: float, scale: int) -> int:
-    return int(round(v * scale))
+    return int(round(v * scale))  # noqa: RUF046  (numba: keep the int)
 
 
 @njit(cache=True)
 def _free(occ: np.ndarray, ax: float, ay: float, bx: float, by: float, scale: int) -> bool:
-    return segment_free_fixed(occ, _fx(ax, scale), _fx(ay, scale), _fx(bx, scale),
-                              _fx(by, scale))
+    return segment_free_fixed(occ, _fx(ax, scale), _fx(ay, scale), _fx(bx, scale), _fx(by, scale))
 
 
 @njit(cache=True)
-def _link(parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int,
-          par: int) -> None:
+def _link(
+    parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int, par: int
+) -> None:
     parent[child] = par
     next_sib[child] = first_child[par]
     first_child[par] = child
 
 
 @njit(cache=True)
-def _unlink(parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int
-            ) -> None:
+def _unlink(parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int) -> None:
     par = parent[child]
     if first_child[par] == child:
         first_child[par] = next_sib[child]
@@ -113,9 +112,18 @@ def _unlink(parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, c
 
 
 @njit(cache=True)
-def _choose_parent(occ: np.ndarray, nodes: np.ndarray, cost: np.ndarray, near: np.ndarray,
-                   n_near: int, nx: float, ny: float, par: int, pc: float, scale: int
-                   ) -> tuple[int, float]:
+def _choose_parent(
+    occ: np.ndarray,
+    nodes: np.ndarray,
+    cost: np.ndarray,
+    near: np.ndarray,
+    n_near: int,
+    nx: float,
+    ny: float,
+    par: int,
+    pc: float,
+    scale: int,
+) -> tuple[int, float]:
     """RRT*: the cheapest collision-free parent among the near nodes."""
     for k in range(n_near):
         j = near[k]
@@ -128,9 +136,19 @@ def _choose_parent(occ: np.ndarray, nodes: np.ndarray, cost: np.ndarray, near: n
 
 
 @njit(cache=True)
-def _rewire(occ: np.ndarray, nodes: np.ndarray, parent: np.ndarray, cost: np.ndarray,
-            first_child: np.ndarray, next_sib: np.ndarray, near: np.ndarray, n_near: int,
-            new: int, stack: np.ndarray, scale: int) -> int:
+def _rewire(
+    occ: np.ndarray,
+    nodes: np.ndarray,
+    parent: np.ndarray,
+    cost: np.ndarray,
+    first_child: np.ndarray,
+    next_sib: np.ndarray,
+    near: np.ndarray,
+    n_near: int,
+    new: int,
+    stack: np.ndarray,
+    scale: int,
+) -> int:
     """RRT*: route near nodes through ``new`` where that is cheaper; returns rewires done."""
     done = 0
     nx, ny = nodes[new, 0], nodes[new, 1]
@@ -160,10 +178,27 @@ def _rewire(occ: np.ndarray, nodes: np.ndarray, parent: np.ndarray, cost: np.nda
 
 
 @njit(cache=True)
-def _grow(occ: np.ndarray, samples: np.ndarray, i0: int, i1: int, nodes: np.ndarray,
-          parent: np.ndarray, cost: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray,
-          near: np.ndarray, stack: np.ndarray, meta_i: np.ndarray, meta_f: np.ndarray,
-          gx: float, gy: float, step: float, gamma: float, star: bool, scale: int) -> int:
+def _grow(
+    occ: np.ndarray,
+    samples: np.ndarray,
+    i0: int,
+    i1: int,
+    nodes: np.ndarray,
+    parent: np.ndarray,
+    cost: np.ndarray,
+    first_child: np.ndarray,
+    next_sib: np.ndarray,
+    near: np.ndarray,
+    stack: np.ndarray,
+    meta_i: np.ndarray,
+    meta_f: np.ndarray,
+    gx: float,
+    gy: float,
+    step: float,
+    gamma: float,
+    star: bool,
+    scale: int,
+) -> int:
     """Consume samples[i0:i1]; returns the index of the next unused sample."""
     for it in range(i0, i1):
         if meta_i[_DONE]:
@@ -202,8 +237,9 @@ def _grow(occ: np.ndarray, samples: np.ndarray, i0: int, i1: int, nodes: np.ndar
         _link(parent, first_child, next_sib, n, par)
         meta_i[_N] = n + 1
         if star:
-            meta_i[_REWIRES] += _rewire(occ, nodes, parent, cost, first_child, next_sib, near,
-                                        n_near, n, stack, scale)
+            meta_i[_REWIRES] += _rewire(
+                occ, nodes, parent, cost, first_child, next_sib, near, n_near, n, stack, scale
+            )
         dg = math.hypot(nx - gx, ny - gy)
         if dg <= step:
             gp = meta_i[_GOAL_PARENT]
@@ -242,8 +278,13 @@ class RRT:
     name = "rrt"
     star = False
 
-    def __init__(self, step_size: float = 8.0, goal_bias: float = 0.05,
-                 sampler: SamplerFactory | None = None, chunk: int = 256) -> None:
+    def __init__(
+        self,
+        step_size: float = 8.0,
+        goal_bias: float = 0.05,
+        sampler: SamplerFactory | None = None,
+        chunk: int = 256,
+    ) -> None:
         if not step_size > 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
         self.step_size = float(step_size)
@@ -253,9 +294,16 @@ class RRT:
     def radius_gamma(self, occupancy: OccupancyMap) -> float:
         return 0.0
 
-    def plan(self, occupancy: OccupancyMap, start: ArrayLike, goal: ArrayLike, *,
-             rng: np.random.Generator, budget: Budget | None = None,
-             sampler: SamplerFactory | None = None) -> PlanResult:
+    def plan(
+        self,
+        occupancy: OccupancyMap,
+        start: ArrayLike,
+        goal: ArrayLike,
+        *,
+        rng: np.random.Generator,
+        budget: Budget | None = None,
+        sampler: SamplerFactory | None = None,
+    ) -> PlanResult:
         """Plan from ``start`` to ``goal`` (``(x, y)`` pixel points)."""
         t0 = time.perf_counter()
         budget = budget or Budget()
@@ -269,15 +317,31 @@ class RRT:
         parent = np.full(cap, -1, dtype=np.int64)
         empty = (np.zeros((1, 2)), np.full(1, -1, dtype=np.int64))
         if occupancy.component_of(s) != occupancy.component_of(g):
-            return PlanResult(False, np.empty((0, 2)), math.inf, 0, 1,
-                              time.perf_counter() - t0, nodes[:1].copy(), empty[1],
-                              reason="goal unreachable: start and goal lie in different "
-                                     "free components")
+            return PlanResult(
+                False,
+                np.empty((0, 2)),
+                math.inf,
+                0,
+                1,
+                time.perf_counter() - t0,
+                nodes[:1].copy(),
+                empty[1],
+                reason="goal unreachable: start and goal lie in different free components",
+            )
         if occupancy.segment_free(s, g):
             path = np.stack([s, g])
-            return PlanResult(True, path, path_length(path), 0, 1, time.perf_counter() - t0,
-                              *empty, first_solution_samples=0,
-                              first_solution_cost=path_length(path), first_solution_time_s=0.0)
+            return PlanResult(
+                True,
+                path,
+                path_length(path),
+                0,
+                1,
+                time.perf_counter() - t0,
+                *empty,
+                first_solution_samples=0,
+                first_solution_cost=path_length(path),
+                first_solution_time_s=0.0,
+            )
         samples = (sampler or self.sampler)(occupancy, s, g).draw(rng, budget.max_samples)
         cost = np.zeros(cap)
         first_child = np.full(cap, -1, dtype=np.int64)
@@ -292,9 +356,27 @@ class RRT:
         first_time = math.nan
         reason = ""
         while i < budget.max_samples:
-            i = _grow(occ, samples, i, min(i + self.chunk, budget.max_samples), nodes, parent,
-                      cost, first_child, next_sib, near, stack, meta_i, meta_f, g[0], g[1],
-                      self.step_size, gamma, self.star, FIXED_SCALE)
+            i = _grow(
+                occ,
+                samples,
+                i,
+                min(i + self.chunk, budget.max_samples),
+                nodes,
+                parent,
+                cost,
+                first_child,
+                next_sib,
+                near,
+                stack,
+                meta_i,
+                meta_f,
+                g[0],
+                g[1],
+                self.step_size,
+                gamma,
+                self.star,
+                FIXED_SCALE,
+            )
             if meta_i[_FIRST_IT] >= 0 and math.isnan(first_time):
                 first_time = time.perf_counter() - t0
             if meta_i[_DONE]:
@@ -308,16 +390,34 @@ class RRT:
         tree = (nodes[:n].copy(), parent[:n].copy())
         if gp < 0:
             why = reason or f"no path found within {budget.max_samples} samples"
-            return PlanResult(False, np.empty((0, 2)), math.inf, i, n, elapsed, *tree,
-                              reason=why, rewires=int(meta_i[_REWIRES]))
+            return PlanResult(
+                False,
+                np.empty((0, 2)),
+                math.inf,
+                i,
+                n,
+                elapsed,
+                *tree,
+                reason=why,
+                rewires=int(meta_i[_REWIRES]),
+            )
         chain = [gp]
         while parent[chain[-1]] >= 0:
             chain.append(int(parent[chain[-1]]))
         path = np.vstack([nodes[chain[::-1]], g[None]])
-        return PlanResult(True, path, path_length(path), i, n, elapsed, *tree,
-                          first_solution_samples=int(meta_i[_FIRST_IT]),
-                          first_solution_cost=float(meta_f[0]), first_solution_time_s=first_time,
-                          rewires=int(meta_i[_REWIRES]))
+        return PlanResult(
+            True,
+            path,
+            path_length(path),
+            i,
+            n,
+            elapsed,
+            *tree,
+            first_solution_samples=int(meta_i[_FIRST_IT]),
+            first_solution_cost=float(meta_f[0]),
+            first_solution_time_s=first_time,
+            rewires=int(meta_i[_REWIRES]),
+        )
 
 
 class RRTStar(RRT):
@@ -330,9 +430,14 @@ class RRTStar(RRT):
     name = "rrt-star"
     star = True
 
-    def __init__(self, step_size: float = 8.0, goal_bias: float = 0.05,
-                 sampler: SamplerFactory | None = None, chunk: int = 256,
-                 gamma_factor: float = 1.0) -> None:
+    def __init__(
+        self,
+        step_size: float = 8.0,
+        goal_bias: float = 0.05,
+        sampler: SamplerFactory | None = None,
+        chunk: int = 256,
+        gamma_factor: float = 1.0,
+    ) -> None:
         super().__init__(step_size, goal_bias, sampler, chunk)
         self.gamma_factor = float(gamma_factor)
 
@@ -353,6 +458,7 @@ def get_single_planner(name: str, **options: Any) -> RRT:
         cls = _SINGLE[name]
     except KeyError:
         raise RegistryError(
-            f"unknown single-query planner {name!r}; choose from: {', '.join(list_single_planners())}"
+            f"unknown single-query planner {name!r}; "
+            f"choose from: {', '.join(list_single_planners())}"
         ) from None
     return cls(**options)

@@ -32,8 +32,9 @@ class Sampler(Protocol):
         ...
 
 
-def _pixels_to_points(rng: np.random.Generator, rows: NDArray[np.int64], cols: NDArray[np.int64]
-                      ) -> NDArray[np.float64]:
+def _pixels_to_points(
+    rng: np.random.Generator, rows: NDArray[np.int64], cols: NDArray[np.int64]
+) -> NDArray[np.float64]:
     offsets = rng.random((len(rows), 2))
     return np.stack([cols + offsets[:, 0], rows + offsets[:, 1]], axis=1)
 
@@ -113,15 +114,17 @@ class HybridSampler:
 SamplerFactory = Callable[[OccupancyMap, NDArray[np.float64], NDArray[np.float64]], Sampler]
 
 
-def uniform(occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-            ) -> Sampler:
+def uniform(
+    occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
+) -> Sampler:
     del start, goal
     return UniformSampler(occupancy)
 
 
 def goal_biased(p: float = 0.05) -> SamplerFactory:
-    def make(occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-             ) -> Sampler:
+    def make(
+        occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
+    ) -> Sampler:
         del start
         return GoalBiasedSampler(UniformSampler(occupancy), goal, p)
 
@@ -131,8 +134,9 @@ def goal_biased(p: float = 0.05) -> SamplerFactory:
 def hybrid(region: ArrayLike, k: float = 0.1, p: float = 0.05) -> SamplerFactory:
     """The S&Reg sampler for one query: ``region`` from the network, ``k`` from Eq. 12."""
 
-    def make(occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-             ) -> Sampler:
+    def make(
+        occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
+    ) -> Sampler:
         del start
         gb = GoalBiasedSampler(UniformSampler(occupancy), goal, p)
         return HybridSampler(RegionSampler(occupancy, region), gb, k)

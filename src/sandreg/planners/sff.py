@@ -32,11 +32,25 @@ from sandreg.tsp import solve_tour
 
 
 @njit(cache=True)
-def _sff_grow(occ: np.ndarray, rand: np.ndarray, nodes: np.ndarray, tree: np.ndarray,
-              parent: np.ndarray, cost: np.ndarray, fails: np.ndarray, open_list: np.ndarray,
-              meta: np.ndarray, edge_cost: np.ndarray, edge_a: np.ndarray, edge_b: np.ndarray,
-              step: float, spacing: float, connect: float, max_failures: int, scale: int
-              ) -> int:
+def _sff_grow(
+    occ: np.ndarray,
+    rand: np.ndarray,
+    nodes: np.ndarray,
+    tree: np.ndarray,
+    parent: np.ndarray,
+    cost: np.ndarray,
+    fails: np.ndarray,
+    open_list: np.ndarray,
+    meta: np.ndarray,
+    edge_cost: np.ndarray,
+    edge_a: np.ndarray,
+    edge_b: np.ndarray,
+    step: float,
+    spacing: float,
+    connect: float,
+    max_failures: int,
+    scale: int,
+) -> int:
     """meta = [n_nodes, n_open]; returns samples used."""
     h, w = occ.shape
     sp2 = spacing * spacing
@@ -86,8 +100,9 @@ def _sff_grow(occ: np.ndarray, rand: np.ndarray, nodes: np.ndarray, tree: np.nda
     return rand.shape[0]
 
 
-def _root_path(nodes: NDArray[np.float64], parent: NDArray[np.int64], k: int
-               ) -> NDArray[np.float64]:
+def _root_path(
+    nodes: NDArray[np.float64], parent: NDArray[np.int64], k: int
+) -> NDArray[np.float64]:
     chain = [k]
     while parent[chain[-1]] >= 0:
         chain.append(int(parent[chain[-1]]))
@@ -106,19 +121,25 @@ class SpaceFillingForest:
 
     name = "sff"
 
-    def __init__(self, max_samples: int = 2000, step_size: float = 12.0,
-                 min_spacing: float | None = None, connect_distance: float | None = None,
-                 max_failures: int = 3, tour_method: str = "lkh") -> None:
+    def __init__(
+        self,
+        max_samples: int = 2000,
+        step_size: float = 12.0,
+        min_spacing: float | None = None,
+        connect_distance: float | None = None,
+        max_failures: int = 3,
+        tour_method: str = "lkh",
+    ) -> None:
         self.max_samples = int(max_samples)
         self.step = float(step_size)
         self.spacing = float(min_spacing if min_spacing is not None else 0.5 * step_size)
-        self.connect = float(connect_distance if connect_distance is not None
-                             else 2.0 * step_size)
+        self.connect = float(connect_distance if connect_distance is not None else 2.0 * step_size)
         self.max_failures = int(max_failures)
         self.tour_method = tour_method
 
-    def plan(self, occupancy: OccupancyMap, goals: NDArray[np.float64], *,
-             rng: np.random.Generator) -> TourResult:
+    def plan(
+        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+    ) -> TourResult:
         t0 = time.perf_counter()
         m = len(goals)
         cap = m + self.max_samples
@@ -142,9 +163,25 @@ class SpaceFillingForest:
                 edge_cost[i, j] = edge_cost[j, i] = d
                 edge_a[i, j], edge_b[i, j], edge_a[j, i], edge_b[j, i] = i, j, j, i
         rand = rng.random((self.max_samples, 2))
-        used = _sff_grow(occupancy.occupied, rand, nodes, tree, parent, cost, fails, open_list,
-                         meta, edge_cost, edge_a, edge_b, self.step, self.spacing, self.connect,
-                         self.max_failures, FIXED_SCALE)
+        used = _sff_grow(
+            occupancy.occupied,
+            rand,
+            nodes,
+            tree,
+            parent,
+            cost,
+            fails,
+            open_list,
+            meta,
+            edge_cost,
+            edge_a,
+            edge_b,
+            self.step,
+            self.spacing,
+            self.connect,
+            self.max_failures,
+            FIXED_SCALE,
+        )
         n = int(meta[0])
         nodes, parent = nodes[:n], parent[:n]
 
@@ -179,9 +216,10 @@ class SpaceFillingForest:
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
-        res = finish_tour(self.name, goals, weights, legs, tour.order, timings, int(used),
-                          missing)
+        res = finish_tour(self.name, goals, weights, legs, tour.order, timings, int(used), missing)
         direct = int(np.isfinite(edge_cost[np.triu_indices(m, 1)]).sum())
         note = f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes"
-        return res.replace(message="; ".join(filter(None, [res.message, note])),
-                           extras={"tree_nodes": nodes, "tree_parents": parent})
+        return res.replace(
+            message="; ".join(filter(None, [res.message, note])),
+            extras={"tree_nodes": nodes, "tree_parents": parent},
+        )

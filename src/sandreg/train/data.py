@@ -18,7 +18,7 @@ def _disc_offsets(radius: float) -> NDArray[np.int64]:
     return np.stack([dy.ravel(), dx.ravel()], axis=1)
 
 
-class PairTensors(torch.utils.data.Dataset):  # type: ignore[type-arg]
+class PairTensors(torch.utils.data.Dataset):
     """Samples from one or more datasets (and index subsets) as network tensors.
 
     Items are ``(image (3, H, W) float in [0, 1], region (1, H, W) float, length_norm, index)``;
@@ -27,8 +27,13 @@ class PairTensors(torch.utils.data.Dataset):  # type: ignore[type-arg]
     ``(seed, epoch, index)`` so that runs (and resumed runs) are reproducible.
     """
 
-    def __init__(self, parts: Sequence[tuple[Dataset, NDArray[np.int64]]], *,
-                 augment: bool = False, seed: int = 0) -> None:
+    def __init__(
+        self,
+        parts: Sequence[tuple[Dataset, NDArray[np.int64]]],
+        *,
+        augment: bool = False,
+        seed: int = 0,
+    ) -> None:
         occ, reg, start, goal, length, origin = [], [], [], [], [], []
         for ds, idx in parts:
             a = ds.arrays(["occupied", "region", "start", "goal", "length", "case"])

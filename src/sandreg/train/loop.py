@@ -96,8 +96,11 @@ def _batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
 
 def _collate(ds: PairTensors, idx: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:
     items = [ds[int(k)] for k in idx]
-    x = torch.stack([it[0] for it in items]).to(device).contiguous(
-        memory_format=torch.channels_last)
+    x = (
+        torch.stack([it[0] for it in items])
+        .to(device)
+        .contiguous(memory_format=torch.channels_last)
+    )
     y = torch.stack([it[1] for it in items]).to(device)
     length = torch.stack([it[2] for it in items]).to(device)
     return x, y, length
@@ -109,8 +112,9 @@ def _rank_world() -> tuple[int, int]:
     return 0, 1
 
 
-def evaluate_tensors(model: torch.nn.Module, ds: PairTensors, cfg: TrainConfig,
-                     precision: str) -> dict[str, float]:
+def evaluate_tensors(
+    model: torch.nn.Module, ds: PairTensors, cfg: TrainConfig, precision: str
+) -> dict[str, float]:
     """Validation losses and headline metrics on ``ds`` (lengths reported in pixels)."""
     model.eval()
     sums = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0}
@@ -165,7 +169,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
     train_ds, val_ds, checksums = build_datasets(cfg)
     model_cfg = dataclasses.replace(preset(cfg.preset), **cfg.model_overrides)
     torch.manual_seed(cfg.seed)  # the initial weights depend on the seed alone
-    model = SRegNet(model_cfg).to(cfg.device).to(memory_format=torch.channels_last)
+    model = SRegNet(model_cfg).to(cfg.device)
+    model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(opt, T_0=1, T_mult=2)
     start_epoch, best = 0, math.inf
@@ -210,8 +215,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         if progress and rank == 0:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(batches), desc=f"epoch {epoch + 1}/{cfg.epochs}",
-                       file=sys.stderr, dynamic_ncols=True)
+            bar = tqdm(
+                total=len(batches),
+                desc=f"epoch {epoch + 1}/{cfg.epochs}",
+                file=sys.stderr,
+                dynamic_ncols=True,
+            )
         run = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0}
         for i, idx in enumerate(batches):
             x, y, length = _collate(train_ds, idx, cfg.device)
@@ -226,22 +235,35 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 run[k] += (v.item() - run[k]) / (i + 1)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(loss=f"{run['total']:.3f}", bce=f"{run['bce']:.4f}",
-                                dice=f"{run['dice']:.3f}", mse=f"{run['mse']:.2e}")
+                bar.set_postfix(
+                    loss=f"{run['total']:.3f}",
+                    bce=f"{run['bce']:.4f}",
+                    dice=f"{run['dice']:.3f}",
+                    mse=f"{run['mse']:.2e}",
+                )
         if bar is not None:
             bar.close()
         if rank == 0:
             val = evaluate_tensors(model, val_ds, cfg, precision)
-            row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
-                   **{f"train_{k}": v for k, v in run.items()}, **val,
-                   "seconds": time.perf_counter() - t0}
+            row = {
+                "epoch": epoch + 1,
+                "lr": opt.param_groups[0]["lr"],
+                **{f"train_{k}": v for k, v in run.items()},
+                **val,
+                "seconds": time.perf_counter() - t0,
+            }
             improved = val["val_total"] < best
             best = min(best, val["val_total"])
-            extra = {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                     "epoch": epoch + 1, "best_val": best, "metrics": row,
-                     "rng": {"torch": torch.get_rng_state(),
-                             "numpy_seed": [cfg.seed, epoch + 1]},
-                     "data_checksum": checksums, "train_config": cfg.to_dict()}
+            extra = {
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "epoch": epoch + 1,
+                "best_val": best,
+                "metrics": row,
+                "rng": {"torch": torch.get_rng_state(), "numpy_seed": [cfg.seed, epoch + 1]},
+                "data_checksum": checksums,
+                "train_config": cfg.to_dict(),
+            }
             save_checkpoint(last, model, **extra)
             if improved:
                 save_checkpoint(out / "best.pt", model, **extra)

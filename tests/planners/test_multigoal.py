@@ -1,0 +1,55 @@
+"""Contract tests over every registered multi-goal planner."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from planners.test_oracle_planner import check_tour
+from sandreg.planners import get_planner, list_planners, plan_tour
+from sandreg.scenarios import load_scenario
+
+
+@pytest.mark.parametrize("name", list_planners())
+def test_contract_on_simple(name) -> None:
+    sc = load_scenario("simple")
+    result = plan_tour(sc.map, sc.goals, name, seed=1)
+    if result.success:
+        check_tour(result, sc.map, sc.goals)
+    else:
+        assert result.message and result.missing_pairs
+    again = plan_tour(sc.map, sc.goals, name, seed=1)
+    assert again.order == result.order and np.array_equal(again.path, result.path)
+    assert result.weights.shape == (5, 5)
+    np.testing.assert_allclose(result.weights, result.weights.T)
+
+
+@pytest.mark.parametrize("name", ["rrt-star", "euclidean-rrt-star", "sff"])
+def test_complex_gives_tour_or_names_missing_pairs(name) -> None:
+    sc = load_scenario("complex")
+    r = plan_tour(sc.map, sc.goals, name, seed=0)
+    if r.success:
+        check_tour(r, sc.map, sc.goals)
+        assert r.cost >= plan_tour(sc.map, sc.goals, "oracle").cost - 1e-6
+    else:
+        # the message names the legs the tour needed; each is among the reported pairs
+        named = re.findall(r"(\d+)-(\d+)", r.message)
+        assert named and {(int(a), int(b)) for a, b in named} <= set(r.missing_pairs)
+    assert r.samples and r.samples > 0
+
+
+def test_sample_budgets() -> None:
+    sc = load_scenario("simple")
+    m = len(sc.goals)
+    r = plan_tour(sc.map, sc.goals, "rrt-star", max_samples=300)
+    assert r.samples <= 300 * m * (m - 1) // 2
+    r = plan_tour(sc.map, sc.goals, "sff", max_samples=700)
+    assert r.samples <= 700
+    r = plan_tour(sc.map, sc.goals, "euclidean-rrt-star", max_samples=300)
+    assert r.samples <= 300 * m
+
+
+def test_options_reach_the_planner() -> None:
+    assert get_planner("sff", step_size=10.0).step == 10.0
