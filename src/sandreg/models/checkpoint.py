@@ -69,14 +69,14 @@ def export_weights(
     state = {
         k: (v.half() if half and v.is_floating_point() else v) for k, v in doc["state_dict"].items()
     }
+    kept: dict[str, Any] = {
+        k: doc[k] for k in ("epoch", "data_checksum", "train_config") if k in doc
+    }
     out = {
         "model_name": doc["model_name"],
         "config": doc["config"],
         "state_dict": state,
-        "info": {
-            **{k: doc[k] for k in ("epoch", "data_checksum", "train_config") if k in doc},
-            **info,
-        },
+        "info": {**kept, **info},
     }
     with atomic_path(dst, suffix=".pt") as tmp:
         torch.save(out, tmp)
