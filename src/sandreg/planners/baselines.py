@@ -75,8 +75,19 @@ def finish_tour(
     )
 
 
+class _RRTStarBaseline:
+    """Shared configuration of the RRT*-based baselines."""
+
+    def __init__(
+        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
+    ) -> None:
+        self.budget = Budget(max_samples)
+        self.rrt = RRTStar(step_size=step_size)
+        self.tour_method = tour_method
+
+
 @register_planner("rrt-star")
-class AllPairsRRTStar:
+class AllPairsRRTStar(_RRTStarBaseline):
     """RRT* for every one of the M(M-1)/2 pairs; the LKH tour on their costs; their paths.
 
     Args:
@@ -86,13 +97,6 @@ class AllPairsRRTStar:
     """
 
     name = "rrt-star"
-
-    def __init__(
-        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
-    ) -> None:
-        self.budget = Budget(max_samples)
-        self.rrt = RRTStar(step_size=step_size)
-        self.tour_method = tour_method
 
     def plan(
         self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
@@ -120,17 +124,10 @@ class AllPairsRRTStar:
 
 
 @register_planner("euclidean-rrt-star")
-class EuclideanRRTStar:
+class EuclideanRRTStar(_RRTStarBaseline):
     """The tour from straight-line distances, then M RRT* runs along it."""
 
     name = "euclidean-rrt-star"
-
-    def __init__(
-        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
-    ) -> None:
-        self.budget = Budget(max_samples)
-        self.rrt = RRTStar(step_size=step_size)
-        self.tour_method = tour_method
 
     def plan(
         self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
