@@ -53,3 +53,16 @@ def test_sample_budgets() -> None:
 
 def test_options_reach_the_planner() -> None:
     assert get_planner("sff", step_size=10.0).step == 10.0
+
+
+@pytest.mark.parametrize("name", list_planners())
+def test_unreachable_goal_is_a_reported_failure(name) -> None:
+    """Called directly (bypassing plan_tour's validation), a cut-off goal fails with a reason."""
+    from sandreg.maps import OccupancyMap
+
+    grid = np.zeros((60, 60), bool)
+    grid[:, 40] = True
+    goals = np.array([[5.5, 5.5], [30.5, 50.5], [50.5, 30.5]])
+    r = get_planner(name).plan(OccupancyMap(grid), goals, rng=np.random.default_rng(0))
+    assert not r.success and r.message
+    assert {(0, 2), (1, 2)} <= set(r.missing_pairs)
