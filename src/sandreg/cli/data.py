@@ -99,6 +99,16 @@ class _Progress:
         self.bar.close()
 
 
+def _with_progress(total: int, desc: str, build: Any, *args: Any, **kwargs: Any) -> Dataset:
+    """Run a dataset builder with a progress bar on stderr."""
+    bar = _Progress(total, desc)
+    try:
+        ds: Dataset = build(*args, progress=bar, **kwargs)
+    finally:
+        bar.close()
+    return ds
+
+
 def _report(ds: Dataset) -> None:
     b = ds.manifest.get("build", {})
     secs, made = b.get("seconds_last_run", 0.0), b.get("samples_last_run", 0)
@@ -111,20 +121,18 @@ def _report(ds: Dataset) -> None:
 def _generate(args: argparse.Namespace) -> int:
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
     config = GeneratorConfig(size=args.size, families=families, band_px=args.band)
-    bar = _Progress(args.n, "generate")
-    try:
-        ds = generate_dataset(
-            args.out,
-            args.n,
-            seed=args.seed,
-            config=config,
-            shard_size=args.shard_size,
-            workers=args.workers,
-            executor=args.executor,
-            progress=bar,
-        )
-    finally:
-        bar.close()
+    ds = _with_progress(
+        args.n,
+        "generate",
+        generate_dataset,
+        args.out,
+        args.n,
+        seed=args.seed,
+        config=config,
+        shard_size=args.shard_size,
+        workers=args.workers,
+        executor=args.executor,
+    )
     _report(ds)
     return 0
 
@@ -133,18 +141,16 @@ def _import_cemp(args: argparse.Namespace) -> int:
     from sandreg.data.cemp import CempSplit
 
     n = len(CempSplit(args.split))
-    bar = _Progress(n, "import")
-    try:
-        ds = export_cemp(
-            args.split,
-            args.out,
-            band_px=args.band,
-            shard_size=args.shard_size,
-            workers=args.workers,
-            progress=bar,
-        )
-    finally:
-        bar.close()
+    ds = _with_progress(
+        n,
+        "import",
+        export_cemp,
+        args.split,
+        args.out,
+        band_px=args.band,
+        shard_size=args.shard_size,
+        workers=args.workers,
+    )
     _report(ds)
     return 0
 
