@@ -103,6 +103,28 @@ def _wall_with_gaps(
     return gaps
 
 
+def _gapped_walls(
+    occ: NDArray[np.bool_],
+    rng: np.random.Generator,
+    *,
+    walls: tuple[int, int],
+    thick: tuple[int, int],
+    n_gaps: tuple[int, int],
+    gap: tuple[int, int],
+) -> NDArray[np.bool_]:
+    """Add ``rng.integers(*walls)`` gapped walls; ranges are given for 256 px maps.
+
+    Returns the mask of all gaps.
+    """
+    size = occ.shape[0]
+    gap_mask = np.zeros_like(occ)
+    for _ in range(int(rng.integers(*walls))):
+        t = _s(size, int(rng.integers(*thick)))
+        k = int(rng.integers(*n_gaps))
+        gap_mask |= _wall_with_gaps(occ, rng, t, k, _s(size, gap[0]), _s(size, gap[1]))
+    return gap_mask
+
+
 @register_family("blocks")
 def blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
@@ -114,31 +136,14 @@ def blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
 @register_family("gaps")
 def gaps(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
-    for _ in range(int(rng.integers(1, 4))):
-        _wall_with_gaps(
-            occ,
-            rng,
-            _s(size, int(rng.integers(5, 10))),
-            int(rng.integers(1, 4)),
-            _s(size, 10),
-            _s(size, 30),
-        )
+    _gapped_walls(occ, rng, walls=(1, 4), thick=(5, 10), n_gaps=(1, 4), gap=(10, 30))
     return occ
 
 
 @register_family("gaps_and_blocks")
 def gaps_and_blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
-    gap_mask = np.zeros_like(occ)
-    for _ in range(int(rng.integers(1, 3))):
-        gap_mask |= _wall_with_gaps(
-            occ,
-            rng,
-            _s(size, int(rng.integers(5, 10))),
-            int(rng.integers(1, 4)),
-            _s(size, 10),
-            _s(size, 30),
-        )
+    gap_mask = _gapped_walls(occ, rng, walls=(1, 3), thick=(5, 10), n_gaps=(1, 4), gap=(10, 30))
     keep_clear = ndimage.binary_dilation(gap_mask, iterations=_s(size, 6))
     for _ in range(int(rng.integers(4, 13))):
         trial = occ.copy()
@@ -193,15 +198,7 @@ def multi_bugtrap(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_
 @register_family("narrow")
 def narrow(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     occ = np.zeros((size, size), dtype=bool)
-    for _ in range(int(rng.integers(2, 5))):
-        _wall_with_gaps(
-            occ,
-            rng,
-            _s(size, int(rng.integers(10, 25))),
-            int(rng.integers(1, 3)),
-            _s(size, 4),
-            _s(size, 8),
-        )
+    _gapped_walls(occ, rng, walls=(2, 5), thick=(10, 25), n_gaps=(1, 3), gap=(4, 8))
     return occ
 
 
