@@ -32,3 +32,7 @@ class RegistryError(SandregError, KeyError):
 
 class OutputError(SandregError):
     """An output path cannot be written."""
+
+
+class OptionError(SandregError, ValueError):
+    """A bad option name or value (a planner option, a command-line flag)."""

@@ -5,6 +5,7 @@ Planners never plot; they return data, and these functions draw it.
 
 from __future__ import annotations
 
+import itertools
 import os
 from typing import Any
 
@@ -69,8 +70,29 @@ def draw_goals(ax: Any, goals: NDArray[np.float64], order: list[int] | None = No
 
 
 def draw_tour(ax: Any, result: TourResult) -> None:
-    if len(result.path):
-        ax.plot(result.path[:, 0], result.path[:, 1], "-", color="tab:orange", lw=1.8, zorder=4)
+    """The closed path; legs that needed a fallback are drawn dashed in magenta."""
+    if not len(result.path):
+        return
+    ax.plot(result.path[:, 0], result.path[:, 1], "-", color="tab:orange", lw=1.8, zorder=4)
+    flagged = {(r.start, r.end) for r in result.fallback_legs}
+    for (a, b), leg in zip(itertools.pairwise(result.order), result.legs):
+        if (a, b) in flagged:
+            ax.plot(leg[:, 0], leg[:, 1], "--", color="magenta", lw=2.0, zorder=4.5)
+
+
+def draw_leg_regions(ax: Any, result: TourResult, shape: tuple[int, int]) -> None:
+    """The predicted regions of the tour's legs, one translucent colour per leg."""
+    regions = result.extras.get("leg_regions", [])
+    if not regions:
+        return
+    h, w = shape
+    rgba = np.zeros((h, w, 4))
+    palette = [(0.12, 0.47, 0.71), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74), (0.55, 0.34, 0.29)]
+    for k, (_, _, mask) in enumerate(regions):
+        colour = palette[k % len(palette)]
+        rgba[mask, :3] = colour
+        rgba[mask, 3] = np.minimum(rgba[mask, 3] + 0.22, 0.6)
+    ax.imshow(rgba, extent=(0, w, h, 0), interpolation="nearest", zorder=2)
 
 
 def save_tour_image(
@@ -88,11 +110,15 @@ def save_tour_image(
         draw_map(ax, occupancy)
         for region in result.extras.get("regions", []):
             draw_region(ax, region, occupancy.shape)
+        draw_leg_regions(ax, result, occupancy.shape)
         draw_tour(ax, result)
         draw_goals(ax, result.goals)
         if title is None:
             status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
-            title = f"{result.planner}: {status}, order {'-'.join(map(str, result.order))}"
+            name = result.planner + (f" ({result.variant})" if result.variant else "")
+            title = f"{name}: {status}, order {'-'.join(map(str, result.order))}"
+            if result.fallback_legs:
+                title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
         ax.set_title(title, fontsize=8)
         fig.tight_layout()
         with atomic_path(path, suffix=".png") as tmp:

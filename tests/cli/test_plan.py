@@ -173,3 +173,86 @@ def test_scenarios_command() -> None:
     assert r.returncode == 0
     names = [line.split()[0] for line in r.stdout.splitlines()]
     assert names == ["complex", "complex-24", "simple"]
+
+
+def test_plan_default_is_sreg_end_to_end(tmp_path) -> None:
+    """The README's main job: S&Reg on the bundled complex scenario, JSON and picture."""
+    out_json, out_png = tmp_path / "out.json", tmp_path / "plan.png"
+    r = sandreg("plan", "--scenario", "complex", "--json", str(out_json), "--image", str(out_png))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out_json.read_text())
+    assert doc["schema"] == "sandreg.tour/2"
+    assert doc["planner"] == "sreg" and doc["variant"] == "refined" and doc["success"]
+    sc = load_scenario("complex")
+    path = np.array(doc["path"])
+    assert ShapelyChecker(sc.map.occupied).path_free(path)
+    assert len(doc["leg_records"]) == len(sc.goals)
+    assert [[x["from"], x["to"]] for x in doc["leg_records"]] == [
+        list(p) for p in zip(doc["order"][:-1], doc["order"][1:])
+    ]
+    assert sum(x["cost"] for x in doc["leg_records"]) == pytest.approx(doc["cost"])
+    assert all(x["raw_cost"] >= x["cost"] - 1e-6 for x in doc["leg_records"])
+    for stage in ("render", "inference", "tour", "paths", "refine", "total"):
+        assert stage in doc["timings"]
+    assert "raw" in r.stdout and "refined" in r.stdout
+    assert out_png.stat().st_size > 10_000
+
+
+def test_no_refine_gives_the_papers_raw_legs(tmp_path) -> None:
+    r = sandreg("plan", "--scenario", "simple", "--no-refine", "--json", str(tmp_path / "o.json"))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["variant"] == "raw"
+    assert all(x["cost"] == x["raw_cost"] for x in doc["leg_records"])
+
+
+def test_a_baseline_with_unconnected_pairs_says_so(tmp_path) -> None:
+    """Pairs RRT* never connected are null in the weights, counted, and warned about."""
+    r = sandreg(
+        "plan",
+        "--scenario",
+        "complex",
+        "--planner",
+        "all-pairs-rrt-star",
+        "--max-samples",
+        "300",
+        "--json",
+        str(tmp_path / "o.json"),
+    )
+    doc = json.loads((tmp_path / "o.json").read_text())
+    missing = {tuple(p) for p in doc["missing_pairs"]}
+    assert missing and doc["complete_weights"] is False
+    for i, j in missing:
+        assert doc["weights"][i][j] is None and doc["weights"][j][i] is None
+    assert f"warning: {len(missing)} of 66 goal pairs were never connected" in r.stderr
+    assert r.returncode == (0 if doc["success"] else 1)
+
+
+BAD_OPTIONS = [
+    (["--k", "2"], "--k"),
+    (["--k", "nan"], "--k"),
+    (["--max-samples", "0"], "--max-samples"),
+    (["--seed", "-1"], "--seed"),
+    (["--robot-radius", "nan"], "--robot-radius"),
+    (["--robot-radius", "-3"], "--robot-radius"),
+    (["--step-size", "0"], "--step-size"),
+    (["--set", "bogus=1"], "bogus"),
+    (["--set", "k"], "--set"),
+    (["--set", "threshold=nan"], "threshold"),
+    (["--set", "threshold=2"], "threshold"),
+    (["--planner", "oracle", "--k", "0.2"], "'k'"),
+    (["--weights", "/nonexistent/model.onnx"], "model.onnx"),
+    (["--device", "cuda"], "cuda"),
+    (["--runtime", "onnx", "--weights", "x.pt"], "onnx"),
+]
+
+
+@pytest.mark.parametrize(("extra", "named"), BAD_OPTIONS)
+def test_bad_planner_options_exit_2_with_one_line(tmp_path, extra, named) -> None:
+    out = tmp_path / "o.json"
+    r = sandreg("plan", "--scenario", "simple", *extra, "--json", str(out))
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) <= 2 and "Traceback" not in r.stderr  # argparse adds a usage line
+    assert named in lines[-1]
+    assert not out.exists()

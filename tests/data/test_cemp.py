@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sandreg.data.build import export_cemp
-from sandreg.data.cemp import CempSplit, resize_nearest
+from sandreg.data.cemp import CempSplit
 from sandreg.data.store import DataError
 from sandreg.geometry import path_free
 
@@ -63,12 +63,3 @@ def test_missing_files_are_named(cemp_root, tmp_path) -> None:
         CempSplit(tmp_path / "s")
     with pytest.raises(DataError, match="not found"):
         CempSplit(tmp_path / "nope")
-
-
-def test_resize_nearest_keeps_shape() -> None:
-    occ = np.zeros((100, 50), bool)
-    occ[10:20, 10:20] = True
-    out, scale = resize_nearest(occ, 256)
-    assert out.shape == (256, 256) and scale == pytest.approx(2.56)
-    assert out[:, 128:].all()  # padding of the non-square map is occupied
-    assert out[30:50, 30:50].all() and not out[60:70, 60:70].any()

@@ -43,10 +43,23 @@ def test_shipped_weights_estimate_lengths(cemp_root) -> None:
 
 def test_evaluate_reproduces_the_documented_cemp_numbers(cemp_root, tmp_path) -> None:
     documented = json.loads((RESULTS / "cemp-seen-metrics.json").read_text())
-    r = subprocess.run([sys.executable, "-m", "sandreg", "evaluate", "--cemp",
-                        str(cemp_root / "TEST" / "SEEN"), "--out", str(tmp_path / "rep"),
-                        "--precision", documented["precision"]],
-                       capture_output=True, text=True, timeout=1200)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sandreg",
+            "evaluate",
+            "--cemp",
+            str(cemp_root / "TEST" / "SEEN"),
+            "--out",
+            str(tmp_path / "rep"),
+            "--precision",
+            documented["precision"],
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     got = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert got["n"] == documented["n"]

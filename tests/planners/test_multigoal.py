@@ -14,19 +14,17 @@ from sandreg.scenarios import load_scenario
 
 @pytest.mark.parametrize("name", list_planners())
 def test_contract_on_simple(name) -> None:
+    """Every planner plans the simple scenario, and does so reproducibly."""
     sc = load_scenario("simple")
     result = plan_tour(sc.map, sc.goals, name, seed=1)
-    if result.success:
-        check_tour(result, sc.map, sc.goals)
-    else:
-        assert result.message and result.missing_pairs
+    check_tour(result, sc.map, sc.goals)
     again = plan_tour(sc.map, sc.goals, name, seed=1)
     assert again.order == result.order and np.array_equal(again.path, result.path)
     assert result.weights.shape == (5, 5)
     np.testing.assert_allclose(result.weights, result.weights.T)
 
 
-@pytest.mark.parametrize("name", ["rrt-star", "euclidean-rrt-star", "sff"])
+@pytest.mark.parametrize("name", ["all-pairs-rrt-star", "euclidean-rrt-star", "sff"])
 def test_complex_gives_tour_or_names_missing_pairs(name) -> None:
     sc = load_scenario("complex")
     r = plan_tour(sc.map, sc.goals, name, seed=0)
@@ -43,7 +41,7 @@ def test_complex_gives_tour_or_names_missing_pairs(name) -> None:
 def test_sample_budgets() -> None:
     sc = load_scenario("simple")
     m = len(sc.goals)
-    r = plan_tour(sc.map, sc.goals, "rrt-star", max_samples=300)
+    r = plan_tour(sc.map, sc.goals, "all-pairs-rrt-star", max_samples=300)
     assert r.samples <= 300 * m * (m - 1) // 2
     r = plan_tour(sc.map, sc.goals, "sff", max_samples=700)
     assert r.samples <= 700

@@ -26,7 +26,15 @@ def check_tour(result, occupancy, goals) -> None:
     np.testing.assert_allclose(result.path[0], result.path[-1])
     assert occupancy.path_free(result.path)
     assert result.cost == pytest.approx(path_length(result.path))
-    assert set(result.timings) >= {"distances", "tour", "paths"}
+    assert {"tour", "paths", "total"} <= set(result.timings)
+    stages = {k: v for k, v in result.timings.items() if k not in ("total", "load")}
+    assert result.timings["total"] == pytest.approx(sum(stages.values()))
+    # one record per leg, in the tour's direction, whose cost is that leg's length
+    assert [(r.start, r.end) for r in result.leg_records] == list(itertools.pairwise(result.order))
+    for rec, leg in zip(result.leg_records, result.legs):
+        assert rec.cost == pytest.approx(path_length(leg))
+        assert rec.raw_cost >= rec.cost - 1e-6
+    assert result.complete_weights == (not result.missing_pairs)
 
 
 def test_registry() -> None:

@@ -7,6 +7,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from sandreg import __version__
 from sandreg.errors import SandregError
@@ -18,14 +19,22 @@ COMMANDS = {
     "train": "sandreg.cli.train",
     "evaluate": "sandreg.cli.evaluate",
     "bench": "sandreg.cli.bench",
+    "export-onnx": "sandreg.cli.export_onnx",
     "scenarios": "sandreg.cli.scenarios",
 }
 
 EXIT_USAGE = 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (naming the option), exit code 2; ``--help`` for the rest."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sandreg", description="Multi-goal path planning on 2D occupancy maps (S&Reg)."
     )
     parser.add_argument("--version", action="version", version=f"sandreg {__version__}")

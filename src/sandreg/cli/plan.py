@@ -5,18 +5,32 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import sys
+from typing import Any
 
 from sandreg._atomic import atomic_open, check_writable
 from sandreg.errors import GoalError
 from sandreg.goals import load_goals, parse_goals
 from sandreg.maps.io import load_map
-from sandreg.planners import list_planners, plan_tour
+from sandreg.planners import TourResult, list_planners, plan_tour
 from sandreg.scenarios import list_scenarios, load_scenario
 from sandreg.tsp import list_tour_methods
 
 HELP = "plan a closed tour through goals on a map"
-DEFAULT_PLANNER = "oracle"
+DEFAULT_PLANNER = "sreg"
 log = logging.getLogger(__name__)
+
+# named flags -> planner option names (passed only when given, so that each planner's own
+# defaults hold and a flag a planner does not take is refused with its option list)
+NAMED_OPTIONS = {
+    "weights": "weights",
+    "device": "device",
+    "runtime": "runtime",
+    "max_samples": "max_samples",
+    "step_size": "step_size",
+    "k": "k",
+}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -45,17 +59,45 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=list_tour_methods(),
         help="tour solver (default lkh; LKH is for non-commercial use)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="random seed (default 0)")
+    opts = p.add_argument_group("planner options (each reaches the planner only when given)")
+    opts.add_argument("--weights", metavar="FILE", help="sreg: network weights (.onnx or .pt)")
+    opts.add_argument("--device", metavar="DEV", help="sreg: cpu (default) or cuda[:N]")
+    opts.add_argument(
+        "--runtime", choices=("auto", "onnx", "torch"), help="sreg: what runs the network"
+    )
+    opts.add_argument(
+        "--max-samples", type=positive_int, metavar="N", help="samples per query (2000)"
+    )
+    opts.add_argument(
+        "--step-size", type=positive_float, metavar="PX", help="RRT/SFF step length in pixels"
+    )
+    opts.add_argument(
+        "--k", type=unit_float, metavar="K", help="sreg: share of goal-biased samples (0.1)"
+    )
+    opts.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="sreg: keep the raw RRT legs (the paper's variant) instead of refining them",
+    )
+    opts.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        type=key_value,
+        help="any planner option, e.g. --set threshold=0.4 (repeatable)",
+    )
     radius = p.add_mutually_exclusive_group()
     radius.add_argument(
         "--robot-radius",
-        type=float,
+        type=nonneg_float,
         metavar="PX",
         help="inflate obstacles by this radius in pixels",
     )
     radius.add_argument(
         "--robot-radius-m",
-        type=float,
+        type=nonneg_float,
         metavar="M",
         help="inflate obstacles by this radius in metres (world-frame maps)",
     )
@@ -98,21 +140,9 @@ def run(args: argparse.Namespace) -> int:
             raise GoalError("--robot-radius-m needs a map with a world frame (ROS YAML)")
         occupancy = occupancy.inflate(radius_m=args.robot_radius_m)
 
-    options = {"tour_method": args.tour}
+    options = planner_options_from(args)
     result = plan_tour(occupancy, goals, planner=args.planner, seed=args.seed, **options)
-
-    if result.success:
-        print(f"planner  {result.planner}")
-        print(f"order    {' '.join(map(str, result.order))}")
-        print(f"cost     {result.cost:.3f} px")
-    else:
-        print(f"planner  {result.planner}: FAILED: {result.message}")
-        if result.missing_pairs:
-            pairs = ", ".join(f"{a}-{b}" for a, b in result.missing_pairs)
-            print(f"missing  {pairs}")
-    if result.samples is not None:
-        print(f"samples  {result.samples}")
-    print("timings  " + "  ".join(f"{k} {v * 1e3:.1f} ms" for k, v in result.timings.items()))
+    report(result)
 
     if args.json:
         with atomic_open(args.json) as fh:
@@ -123,3 +153,124 @@ def run(args: argparse.Namespace) -> int:
 
         save_tour_image(occupancy, result, args.image)
     return 0 if result.success else 1
+
+
+def planner_options_from(args: argparse.Namespace) -> dict[str, Any]:
+    """The planner options the user gave (named flags, then ``--set``)."""
+    options: dict[str, Any] = {"tour_method": args.tour}
+    for flag, option in NAMED_OPTIONS.items():
+        value = getattr(args, flag)
+        if value is not None:
+            options[option] = value
+    if args.no_refine:
+        options["refine"] = False
+    for key, value in args.set:
+        options[key] = value
+    return options
+
+
+def report(result: TourResult) -> None:
+    """The terminal summary; partial results and fallbacks get a line of their own."""
+    name = result.planner + (f" ({result.variant})" if result.variant else "")
+    if result.success:
+        print(f"planner  {name}")
+        print(f"order    {' '.join(map(str, result.order))}")
+        print(f"cost     {result.cost:.3f} px")
+        raw = sum(r.raw_cost for r in result.leg_records)
+        if result.variant == "refined" and result.leg_records:
+            print(f"raw      {raw:.3f} px (before refinement)")
+    else:
+        print(f"planner  {name}: FAILED: {result.message}")
+    if result.missing_pairs:
+        m = len(result.goals)
+        n = len(result.missing_pairs)
+        print(
+            f"warning: {n} of {m * (m - 1) // 2} goal pairs were never connected; "
+            "the tour was solved without them: "
+            + ", ".join(f"{a}-{b}" for a, b in result.missing_pairs),
+            file=sys.stderr,
+        )
+    fallbacks = result.fallback_legs
+    if fallbacks:
+        print(
+            f"warning: {len(fallbacks)} of {len(result.leg_records)} legs needed a fallback: "
+            + ", ".join(f"{r.start}-{r.end} ({r.fallback})" for r in fallbacks),
+            file=sys.stderr,
+        )
+    if result.samples is not None:
+        print(f"samples  {result.samples}")
+    print("timings  " + "  ".join(f"{k} {v * 1e3:.1f} ms" for k, v in result.timings.items()))
+
+
+def _number(text: str, kind: type, what: str) -> Any:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if isinstance(value, float) and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+    return value
+
+
+def nonneg_int(text: str) -> int:
+    v = _number(text, int, "an integer >= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return int(v)
+
+
+def positive_int(text: str) -> int:
+    v = _number(text, int, "an integer >= 1")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return int(v)
+
+
+def nonneg_float(text: str) -> float:
+    v = _number(text, float, "a number >= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return float(v)
+
+
+def positive_float(text: str) -> float:
+    v = _number(text, float, "a number > 0")
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return float(v)
+
+
+def unit_float(text: str) -> float:
+    v = _number(text, float, "a number in [0, 1]")
+    if not 0 <= v <= 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return float(v)
+
+
+def key_value(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with VALUE read as an int, a finite float, true/false, none, or text."""
+    key, sep, raw = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    raw = raw.strip()
+    low = raw.lower()
+    value: Any
+    if low in ("true", "false"):
+        value = low == "true"
+    elif low in ("none", "null"):
+        value = None
+    else:
+        try:
+            value = int(raw)
+        except ValueError:
+            try:
+                value = float(raw)
+            except ValueError:
+                value = raw
+            else:
+                if not math.isfinite(value):
+                    raise argparse.ArgumentTypeError(
+                        f"{key}: expected a finite number, got {raw!r}"
+                    ) from None
+    return key, value

@@ -27,6 +27,7 @@ from sandreg.data.store import (
     write_shard,
 )
 from sandreg.errors import OutputError
+from sandreg.registry import Registry
 
 log = logging.getLogger(__name__)
 
@@ -38,19 +39,9 @@ Task = tuple[str, str, int, int, int, dict[str, Any]]
 ShardResult = tuple[int, str, int, dict[str, int], list[dict[str, Any]]]
 # An executor maps a shard-building function over tasks and yields results as they finish.
 Executor = Callable[[Callable[[Task], ShardResult], list[Task], int], Iterator[ShardResult]]
-_EXECUTORS: dict[str, Executor] = {}
-
-
-def register_executor(name: str) -> Callable[[Executor], Executor]:
-    def deco(fn: Executor) -> Executor:
-        _EXECUTORS[name] = fn
-        return fn
-
-    return deco
-
-
-def list_executors() -> list[str]:
-    return sorted(_EXECUTORS)
+EXECUTORS: Registry[Executor] = Registry("executor")
+register_executor = EXECUTORS.register
+list_executors = EXECUTORS.names
 
 
 @register_executor("process")
@@ -225,10 +216,7 @@ def _build(
         raise ValueError(f"n must be >= 1, got {n}")
     if shard_size < 1:
         raise ValueError(f"shard_size must be >= 1, got {shard_size}")
-    if executor not in _EXECUTORS:
-        raise DataError(
-            f"unknown executor {executor!r}; choose from: {', '.join(list_executors())}"
-        )
+    run_tasks = EXECUTORS.get(executor)  # an unknown name lists the valid ones
     _prepare_folder(root)
     manifest_path = root / "manifest.json"
     if manifest_path.exists():
@@ -284,7 +272,7 @@ def _build(
     if progress:
         progress(done)
     t0 = time.perf_counter()
-    for res in _EXECUTORS[executor](build_shard, todo, workers or os.cpu_count() or 1):
+    for res in run_tasks(build_shard, todo, workers or os.cpu_count() or 1):
         results[res[0]] = res
         done += ranges[res[0]][2]
         if progress:

@@ -10,8 +10,9 @@ the RRT* paths in ``PATH [2PIXEL]`` show; in sandreg's frame a CEMP goal is the 
 ``(y + 0.5, x + 0.5)``.
 
 Conversion to a :class:`~sandreg.data.sample.Sample` of ``size`` x ``size`` (256): the map is
-*resized* by nearest-neighbour sampling (the longer side to ``size``; a non-square map is then
-padded with obstacles), and goal coordinates are scaled with it.  Resizing, not padding,
+*resized* into the network frame of :class:`sandreg.maps.netframe.NetworkFrame` (the longer
+side to ``size``, nearest neighbour when enlarging as for CEMP's 201 px maps; a non-square map
+is padded with obstacles), and goal coordinates are scaled with it.  Resizing, not padding,
 because the network is trained on maps that fill the frame; a 201 px map padded to 256 would
 carry a 55 px black border that no generated map has.  Exact lengths and regions are
 recomputed with the oracle on the resized map (``length``, in sample pixels); the exact
@@ -35,6 +36,7 @@ from scipy import ndimage
 from sandreg.data.sample import DEFAULT_BAND_PX, Sample, band_mask
 from sandreg.data.store import DataError
 from sandreg.geometry.oracle import VisibilityGraph
+from sandreg.maps.netframe import resize_to_network
 
 log = logging.getLogger(__name__)
 
@@ -134,21 +136,6 @@ class CempSplit:
             yield self.sample(case, size=size, band_px=band_px)
 
 
-def resize_nearest(occ: NDArray[np.bool_], size: int) -> tuple[NDArray[np.bool_], float]:
-    """Resize so that the longer side is ``size`` (nearest neighbour), pad to a square.
-
-    Returns the ``(size, size)`` map and the scale (new pixels per old pixel).
-    """
-    h, w = occ.shape
-    scale = size / max(h, w)
-    nh, nw = round(h * scale), round(w * scale)
-    rows = np.minimum(((np.arange(nh) + 0.5) / scale).astype(int), h - 1)
-    cols = np.minimum(((np.arange(nw) + 0.5) / scale).astype(int), w - 1)
-    out = np.ones((size, size), dtype=bool)
-    out[:nh, :nw] = occ[np.ix_(rows, cols)]
-    return out, scale
-
-
 def _nearest_free_centre(occ: NDArray[np.bool_], p: NDArray[np.float64]) -> NDArray[np.float64]:
     """``p`` itself when it lies in a free pixel, else the nearest free pixel centre."""
     c, r = int(p[0]), int(p[1])
@@ -177,7 +164,7 @@ def to_sample(c: CempCase, *, size: int = 256, band_px: float = DEFAULT_BAND_PX)
             else "not even 8-connected"
         )
         raise UnreachableCase(f"CEMP case {c.case}: the goals are not connected: {how}")
-    occ, scale = resize_nearest(c.occupied, size)
+    occ, scale = resize_to_network(c.occupied, size)
     start = _nearest_free_centre(occ, c.start * scale)
     goal = _nearest_free_centre(occ, c.goal * scale)
     sp = VisibilityGraph.build(occ).shortest_paths(np.stack([start, goal]))

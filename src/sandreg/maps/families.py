@@ -23,31 +23,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from sandreg.errors import RegistryError
+from sandreg.registry import Registry
 
 Family = Callable[[np.random.Generator, int], NDArray[np.bool_]]
-_FAMILIES: dict[str, Family] = {}
-
-
-def register_family(name: str) -> Callable[[Family], Family]:
-    def deco(fn: Family) -> Family:
-        _FAMILIES[name] = fn
-        return fn
-
-    return deco
-
-
-def list_families() -> list[str]:
-    return list(_FAMILIES)
-
-
-def get_family(name: str) -> Family:
-    try:
-        return _FAMILIES[name]
-    except KeyError:
-        raise RegistryError(
-            f"unknown map family {name!r}; choose from: {', '.join(list_families())}"
-        ) from None
+FAMILIES: Registry[Family] = Registry("map family", sort=False)
+register_family = FAMILIES.register
+list_families = FAMILIES.names
+get_family = FAMILIES.get
 
 
 def generate_map(name: str, rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:

@@ -1,4 +1,4 @@
-"""Batched inference: rendered pairs in, regions and lengths (in pixels) out."""
+"""Batched PyTorch inference: rendered pairs in, regions and lengths (in pixels) out."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from sandreg.data.sample import render_input
+from sandreg.models.pairs import NetworkPairPredictor
 from sandreg.models.sreg import SRegNet
 from sandreg.train.precision import autocast, resolve_precision
 
 
-class Predictor:
-    """Runs an :class:`SRegNet` on ``(3, H, W)`` uint8 inputs.
+class Predictor(NetworkPairPredictor):
+    """Runs an :class:`SRegNet` with PyTorch; a pair predictor for the planners too.
 
     Args:
         model: the network (put in eval mode here).
@@ -23,41 +23,43 @@ class Predictor:
         batch_size: pairs per forward pass.
     """
 
+    name = "torch"
+
     def __init__(
         self, model: SRegNet, *, device: str = "cpu", precision: str = "auto", batch_size: int = 32
     ) -> None:
+        super().__init__(model.config.input_size, batch_size)
         self.model = model.to(device).eval()
         self.model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.device = device
         self.precision = resolve_precision(precision, device)
-        self.batch_size = batch_size
-        size = model.config.input_size
-        self.diagonal = float(np.hypot(size, size))
+        self.diagonal = float(np.hypot(self.input_size, self.input_size))
+
+    def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """``(B, 3, S, S)`` float32 in [0, 1] -> regions ``(B, S, S)``, normalised lengths."""
+        size = self.input_size
+        if x.shape[1:] != (3, size, size):
+            raise ValueError(f"inputs must be (3, {size}, {size}), got {x.shape[1:]}")
+        with torch.inference_mode():
+            t = torch.from_numpy(np.ascontiguousarray(x)).to(self.device)
+            t = t.contiguous(memory_format=torch.channels_last)
+            with autocast(self.device, self.precision):
+                out = self.model(t)
+            return out.region.float()[:, 0].cpu().numpy(), out.length.float().cpu().numpy()
 
     def predict_images(
         self, images: Sequence[NDArray[np.uint8]] | NDArray[np.uint8]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         """Regions ``(N, H, W)`` (probabilities) and lengths ``(N,)`` in input pixels."""
         n = len(images)
-        size = self.model.config.input_size
+        size = self.input_size
         regions = np.empty((n, size, size), dtype=np.float32)
         lengths = np.empty(n, dtype=np.float64)
-        with torch.inference_mode():
-            for i in range(0, n, self.batch_size):
-                chunk = np.stack(list(images[i : i + self.batch_size]))
-                if chunk.shape[1:] != (3, size, size):
-                    raise ValueError(f"inputs must be (3, {size}, {size}), got {chunk.shape[1:]}")
-                x = torch.from_numpy(chunk).to(self.device).float().div_(255.0)
-                x = x.contiguous(memory_format=torch.channels_last)
-                with autocast(self.device, self.precision):
-                    out = self.model(x)
-                regions[i : i + len(chunk)] = out.region.float()[:, 0].cpu().numpy()
-                lengths[i : i + len(chunk)] = out.length.float().cpu().numpy() * self.diagonal
+        for i, j in self._batches(n):
+            chunk = np.stack(list(images[i:j]))
+            if chunk.shape[1:] != (3, size, size):
+                raise ValueError(f"inputs must be (3, {size}, {size}), got {chunk.shape[1:]}")
+            reg, norm = self.forward(chunk.astype(np.float32) / np.float32(255.0))
+            regions[i:j] = reg
+            lengths[i:j] = norm.astype(np.float64) * self.diagonal
         return regions, lengths
-
-    def predict_pairs(
-        self, occupied: NDArray[np.bool_], pairs: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
-        """For ``(K, 2, 2)`` goal pairs on one map: regions ``(K, H, W)`` and lengths (px)."""
-        images = [render_input(occupied, a, b) for a, b in np.asarray(pairs, dtype=float)]
-        return self.predict_images(images)

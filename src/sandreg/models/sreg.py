@@ -14,7 +14,6 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
-from sandreg.errors import RegistryError
 from sandreg.models.blocks import (
     DecodeBlock,
     Downsample,
@@ -22,6 +21,7 @@ from sandreg.models.blocks import (
     FeatureExtract,
     SqueezeExcitation,
 )
+from sandreg.registry import Registry
 
 
 class SRegOutput(NamedTuple):
@@ -151,7 +151,8 @@ class SRegConfig:
         return cls(**kw)
 
 
-PRESETS: dict[str, SRegConfig] = {
+PRESETS: Registry[SRegConfig] = Registry("model preset")
+for _name, _config in {
     # the paper's size: about 99M parameters (67M in the first fully connected layer)
     "paper": SRegConfig(),
     # shipped on CPU: base-16 encoder run at half resolution (the 256x256 input is average-
@@ -163,16 +164,9 @@ PRESETS: dict[str, SRegConfig] = {
         head_hidden=256,
         input_downsample=2,
     ),
-}
-
-
-def preset(name: str) -> SRegConfig:
-    try:
-        return PRESETS[name]
-    except KeyError:
-        raise RegistryError(
-            f"unknown model preset {name!r}; choose from: {', '.join(sorted(PRESETS))}"
-        ) from None
+}.items():
+    PRESETS.add(_name, _config)
+preset = PRESETS.get
 
 
 class SRegNet(nn.Module):
@@ -186,7 +180,7 @@ class SRegNet(nn.Module):
 
     def __init__(self, config: SRegConfig | None = None) -> None:
         super().__init__()
-        self.config = config or PRESETS["compact"]
+        self.config = config or PRESETS.get("compact")
         c = self.config
         inner = c.input_size // c.input_downsample
         strides = 2 ** max(len(c.encoder_channels) - 1, len(c.head_channels))

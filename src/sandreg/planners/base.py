@@ -3,17 +3,74 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import inspect
+import itertools
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.errors import RegistryError
+from sandreg.errors import OptionError
+from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
+from sandreg.registry import Registry
 
 TIMING_STAGES = ("distances", "tour", "paths")
+SCHEMA = "sandreg.tour/2"
+
+
+@dataclass(frozen=True)
+class LegRecord:
+    """How one leg of the tour (``start`` -> ``end``, goal indices) was made.
+
+    Attributes:
+        start, end: goal indices, in the tour's direction.
+        cost: length of the leg's polyline as used in the tour (pixels; ``inf`` if missing).
+        raw_cost: its length before refinement (equal to ``cost`` when not refined).
+        samples: samples the leg consumed (0 for planners that do not sample per leg).
+        sampler: the sampler that produced the leg ("" when none: exact or tree legs).
+        fallback: "" when the leg came from the planner's first attempt, else the fallback
+            stage that produced it (for example ``"widened-region"`` or ``"uniform"``).
+        attempts: how many attempts the leg took (1 when it did not fall back).
+        time_s: seconds spent on the leg.
+    """
+
+    start: int
+    end: int
+    cost: float
+    raw_cost: float
+    samples: int = 0
+    sampler: str = ""
+    fallback: str = ""
+    attempts: int = 1
+    time_s: float = 0.0
+
+    @property
+    def pair(self) -> tuple[int, int]:
+        """The unordered goal pair ``(min, max)``."""
+        return (min(self.start, self.end), max(self.start, self.end))
+
+    def reversed(self) -> LegRecord:
+        return dataclasses.replace(self, start=self.end, end=self.start)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "from": int(self.start),
+            "to": int(self.end),
+            "cost": _finite_or_none(self.cost),
+            "raw_cost": _finite_or_none(self.raw_cost),
+            "samples": int(self.samples),
+            "sampler": self.sampler,
+            "fallback": self.fallback or None,
+            "attempts": int(self.attempts),
+            "time_s": float(self.time_s),
+        }
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 @dataclass(frozen=True)
@@ -28,12 +85,17 @@ class TourResult:
         legs: one ``(N_k, 2)`` polyline per consecutive pair of ``order``.
         path: ``(N, 2)`` the stitched closed path (``path[0] == path[-1] == goals[0]``).
         cost: the length of ``path`` in pixels (``inf`` when unsuccessful).
-        weights: ``(M, M)`` the matrix the tour was solved on (pixels; ``inf`` = missing).
-        timings: seconds per stage: ``distances``, ``tour``, ``paths`` and ``total``.
+        weights: ``(M, M)`` the matrix the tour was solved on (pixels; ``inf`` = a pair the
+            planner has no number for; never a stand-in).
+        timings: seconds per stage (planner-specific stages, and ``total``).
         samples: samples drawn by a sampling-based planner (None for the others).
         seed: the seed the caller gave, if any.
         message: why it failed, or notes.
         missing_pairs: goal pairs ``(i, j)`` the planner could not connect.
+        complete_weights: False when some pairs had no weight, so that the tour was solved
+            without them (it avoids missing pairs where it can; see ``missing_pairs``).
+        leg_records: one :class:`LegRecord` per leg of ``order`` that the planner built.
+        variant: the planner's variant (for example ``"refined"`` or ``"raw"``), or "".
         extras: planner-specific data (for example predicted regions) for pictures.
     """
 
@@ -50,32 +112,39 @@ class TourResult:
     seed: int | None = None
     message: str = ""
     missing_pairs: list[tuple[int, int]] = field(default_factory=list)
+    complete_weights: bool = True
+    leg_records: list[LegRecord] = field(default_factory=list)
+    variant: str = ""
     extras: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def replace(self, **changes: Any) -> TourResult:
         return dataclasses.replace(self, **changes)
 
+    @property
+    def fallback_legs(self) -> list[LegRecord]:
+        """The legs that needed a fallback."""
+        return [r for r in self.leg_records if r.fallback]
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON document written by ``sandreg plan --json`` (see docs/JSON.md)."""
-
-        def num(v: float) -> float | None:
-            return float(v) if np.isfinite(v) else None
-
         return {
-            "schema": "sandreg.tour/1",
+            "schema": SCHEMA,
             "planner": self.planner,
+            "variant": self.variant or None,
             "seed": self.seed,
             "success": bool(self.success),
+            "complete_weights": bool(self.complete_weights),
             "goals": self.goals.tolist(),
             "order": [int(v) for v in self.order],
             "path": self.path.tolist(),
-            "cost": num(self.cost),
-            "weights": [[num(v) for v in row] for row in self.weights],
+            "cost": _finite_or_none(self.cost),
+            "weights": [[_finite_or_none(v) for v in row] for row in self.weights],
             "timings": {k: float(v) for k, v in self.timings.items()},
             "samples": self.samples,
             "message": self.message,
             "missing_pairs": [[int(a), int(b)] for a, b in self.missing_pairs],
             "legs": [leg.tolist() for leg in self.legs],
+            "leg_records": [r.to_dict() for r in self.leg_records],
         }
 
 
@@ -91,35 +160,43 @@ class MultiGoalPlanner(Protocol):
 
 
 PlannerFactory = Callable[..., MultiGoalPlanner]
-_PLANNERS: dict[str, PlannerFactory] = {}
-
-
-def register_planner(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
-    """Class decorator registering a multi-goal planner factory under ``name``."""
-
-    def deco(factory: PlannerFactory) -> PlannerFactory:
-        if name in _PLANNERS:
-            raise ValueError(f"planner {name!r} is registered twice")
-        _PLANNERS[name] = factory
-        return factory
-
-    return deco
-
-
-def list_planners() -> list[str]:
-    """Names of the registered multi-goal planners."""
-    return sorted(_PLANNERS)
+PLANNERS: Registry[PlannerFactory] = Registry("planner")
+register_planner = PLANNERS.register
+list_planners = PLANNERS.names
 
 
 def get_planner(name: str, **options: Any) -> MultiGoalPlanner:
-    """A fresh planner instance by name, configured with ``options``."""
+    """A fresh planner instance by name, configured with ``options``.
+
+    Raises:
+        RegistryError: an unknown name (the message lists the valid ones).
+        OptionError: an option the planner does not take, or a bad value for one.
+    """
+    factory = PLANNERS.get(name)
+    check_options(factory, options, what=f"planner {name!r}")
     try:
-        factory = _PLANNERS[name]
-    except KeyError:
-        raise RegistryError(
-            f"unknown planner {name!r}; choose from: {', '.join(list_planners())}"
-        ) from None
-    return factory(**options)
+        return factory(**options)
+    except (TypeError, ValueError) as exc:
+        raise OptionError(f"planner {name!r}: {exc}") from None
+
+
+def planner_options(factory: Callable[..., Any]) -> dict[str, Any]:
+    """The keyword options a planner factory takes, with their defaults."""
+    sig = inspect.signature(factory)
+    return {
+        k: (None if p.default is inspect.Parameter.empty else p.default)
+        for k, p in sig.parameters.items()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+    }
+
+
+def check_options(factory: Callable[..., Any], options: dict[str, Any], *, what: str) -> None:
+    known = planner_options(factory)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise OptionError(
+            f"{what} has no option {unknown[0]!r}; its options are: {', '.join(known)}"
+        )
 
 
 def stitch(legs: list[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -140,6 +217,7 @@ def failed_result(
     order: list[int] | None = None,
     missing_pairs: list[tuple[int, int]] | None = None,
     samples: int | None = None,
+    leg_records: list[LegRecord] | None = None,
 ) -> TourResult:
     return TourResult(
         planner=planner,
@@ -154,4 +232,105 @@ def failed_result(
         samples=samples,
         message=message,
         missing_pairs=missing_pairs or [],
+        complete_weights=not missing_pairs,
+        leg_records=leg_records or [],
+    )
+
+
+def _pair_names(pairs: Iterable[tuple[int, int]]) -> str:
+    return ", ".join(f"{a}-{b}" for a, b in pairs)
+
+
+def assemble_tour(
+    name: str,
+    goals: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    order: list[int],
+    legs: Mapping[tuple[int, int], NDArray[np.float64]],
+    timings: dict[str, float],
+    *,
+    records: Mapping[tuple[int, int], LegRecord] | None = None,
+    samples: int | None = None,
+    variant: str = "",
+    note: str = "",
+) -> TourResult:
+    """The one place where a tour is put together from its legs.
+
+    Args:
+        name: the planner's name.
+        goals: ``(M, 2)``.
+        weights: ``(M, M)`` the matrix the tour was solved on; ``inf`` marks a pair without a
+            number (it is reported in ``missing_pairs`` and ``complete_weights`` is False).
+        order: the closed tour.
+        legs: polylines by ordered goal pair; a leg found as ``(b, a)`` is walked backwards.
+        timings: seconds per stage; ``total`` is added as their sum when absent.
+        records: per-leg records by the same keys (default: one made from the polyline).
+        samples: samples drawn in all.
+        variant: the planner's variant name.
+        note: a message to keep (joined with what this function adds).
+
+    Returns:
+        A successful result when every leg of ``order`` exists, else a failed one whose
+        message names the legs that the tour needed and did not have.
+    """
+    m = len(goals)
+    finite = np.isfinite(weights)
+    missing = [(i, j) for i, j in itertools.combinations(range(m), 2) if not finite[i, j]]
+    timings = dict(timings)
+    timings.setdefault("total", sum(timings.values()))
+    leg_list, recs, absent = [], [], []
+    for a, b in itertools.pairwise(order):
+        rec = None
+        if (a, b) in legs:
+            leg = legs[(a, b)]
+            rec = records.get((a, b)) if records else None
+        elif (b, a) in legs:
+            leg = legs[(b, a)][::-1].copy()
+            rec = records.get((b, a)) if records else None
+            rec = rec.reversed() if rec is not None else None
+        else:
+            absent.append((min(a, b), max(a, b)))
+            if records and (a, b) in records:  # a leg that was tried and failed
+                recs.append(records[(a, b)])
+            continue
+        leg_list.append(leg)
+        c = path_length(leg)
+        recs.append(rec if rec is not None else LegRecord(a, b, cost=c, raw_cost=c))
+    notes = [note] if note else []
+    if missing:
+        notes.append(
+            f"{len(missing)} of {m * (m - 1) // 2} pairs have no weight "
+            f"(tour solved without them): {_pair_names(missing)}"
+        )
+    if absent:
+        msg = "the tour needs legs that were not found: " + _pair_names(absent)
+        res = failed_result(
+            name,
+            goals,
+            weights,
+            timings,
+            "; ".join([msg, *notes]),
+            order=order,
+            missing_pairs=sorted(set(missing) | set(absent)),
+            samples=samples,
+            leg_records=recs,
+        )
+        return res.replace(variant=variant)
+    path = stitch(leg_list)
+    return TourResult(
+        planner=name,
+        success=True,
+        goals=goals,
+        order=order,
+        legs=leg_list,
+        path=path,
+        cost=path_length(path),
+        weights=weights,
+        timings=timings,
+        samples=samples,
+        message="; ".join(notes),
+        missing_pairs=missing,
+        complete_weights=not missing,
+        leg_records=recs,
+        variant=variant,
     )

@@ -11,116 +11,80 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.base import TourResult, failed_result, register_planner, stitch
-from sandreg.planners.rrt import Budget, RRTStar
+from sandreg.planners.base import LegRecord, TourResult, assemble_tour, register_planner
+from sandreg.planners.rrt import Budget, PlanResult, RRTStar
 from sandreg.tsp import solve_tour
-
-
-def failed_pair_cost(occupancy: OccupancyMap, m: int) -> float:
-    """A large finite weight for a pair no path was found for (longer than any tour)."""
-    return 10.0 * occupancy.diagonal * m
-
-
-def finish_tour(
-    name: str,
-    goals: NDArray[np.float64],
-    weights: NDArray[np.float64],
-    legs_by_pair: dict[tuple[int, int], NDArray[np.float64]],
-    order: list[int],
-    timings: dict[str, float],
-    samples: int,
-    missing: list[tuple[int, int]],
-) -> TourResult:
-    """Assemble a TourResult from the legs along ``order`` (reversing where needed)."""
-    legs, absent = [], []
-    for a, b in itertools.pairwise(order):
-        if (a, b) in legs_by_pair:
-            legs.append(legs_by_pair[(a, b)])
-        elif (b, a) in legs_by_pair:
-            legs.append(legs_by_pair[(b, a)][::-1].copy())
-        else:
-            absent.append((min(a, b), max(a, b)))
-    timings["total"] = sum(v for k, v in timings.items() if k != "total")
-    note = ""
-    if missing:
-        note = "no path found for pairs " + ", ".join(f"{a}-{b}" for a, b in missing)
-    if absent:
-        msg = "the tour needs legs that were not found: " + ", ".join(f"{a}-{b}" for a, b in absent)
-        return failed_result(
-            name,
-            goals,
-            weights,
-            timings,
-            msg,
-            order=order,
-            missing_pairs=sorted(set(missing) | set(absent)),
-            samples=samples,
-        )
-    path = stitch(legs)
-    return TourResult(
-        planner=name,
-        success=True,
-        goals=goals,
-        order=order,
-        legs=legs,
-        path=path,
-        cost=path_length(path),
-        weights=weights,
-        timings=timings,
-        samples=samples,
-        message=note,
-        missing_pairs=missing,
-    )
+from sandreg.tsp.solvers import TOUR_METHODS
 
 
 class _RRTStarBaseline:
     """Shared configuration of the RRT*-based baselines."""
 
     def __init__(
-        self, max_samples: int = 2000, step_size: float = 8.0, tour_method: str = "lkh"
+        self,
+        max_samples: int = 2000,
+        step_size: float = 8.0,
+        time_limit_s: float | None = None,
+        tour_method: str = "lkh",
     ) -> None:
-        self.budget = Budget(max_samples)
+        self.budget = Budget(int(max_samples), time_limit_s)
         self.rrt = RRTStar(step_size=step_size)
+        TOUR_METHODS.get(tour_method)  # an unknown name fails here, before any work
         self.tour_method = tour_method
 
+    def _record(self, a: int, b: int, r: PlanResult) -> LegRecord:
+        return LegRecord(
+            a,
+            b,
+            cost=r.cost,
+            raw_cost=r.cost,
+            samples=r.samples,
+            sampler=r.sampler,
+            time_s=r.time_s,
+        )
 
-@register_planner("rrt-star")
+
+@register_planner("all-pairs-rrt-star")
 class AllPairsRRTStar(_RRTStarBaseline):
     """RRT* for every one of the M(M-1)/2 pairs; the LKH tour on their costs; their paths.
+
+    A pair RRT* did not connect has no weight (``inf``): the tour avoids it where it can,
+    and the result says so (``complete_weights=False``, ``missing_pairs``).
 
     Args:
         max_samples: samples per pair (2000 in the paper).
         step_size: RRT* extension length (pixels).
+        time_limit_s: optional time limit per pair.
         tour_method: tour solver.
     """
 
-    name = "rrt-star"
+    name = "all-pairs-rrt-star"
 
     def plan(
         self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
     ) -> TourResult:
         m = len(goals)
         t0 = time.perf_counter()
-        weights = np.zeros((m, m))
+        weights = np.full((m, m), np.inf)
+        np.fill_diagonal(weights, 0.0)
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
-        missing, samples = [], 0
-        big = failed_pair_cost(occupancy, m)
+        records: dict[tuple[int, int], LegRecord] = {}
+        samples = 0
         for i, j in itertools.combinations(range(m), 2):
             r = self.rrt.plan(occupancy, goals[i], goals[j], rng=rng, budget=self.budget)
             samples += r.samples
             if r.success:
                 weights[i, j] = weights[j, i] = r.cost
                 legs[(i, j)] = r.path
-            else:
-                weights[i, j] = weights[j, i] = big
-                missing.append((i, j))
+                records[(i, j)] = self._record(i, j, r)
         t1 = time.perf_counter()
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
-        return finish_tour(self.name, goals, weights, legs, tour.order, timings, samples, missing)
+        return assemble_tour(
+            self.name, goals, weights, tour.order, legs, timings, records=records, samples=samples
+        )
 
 
 @register_planner("euclidean-rrt-star")
@@ -138,18 +102,19 @@ class EuclideanRRTStar(_RRTStarBaseline):
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
-        missing, samples = [], 0
+        records: dict[tuple[int, int], LegRecord] = {}
+        samples = 0
         for a, b in itertools.pairwise(tour.order):
             r = self.rrt.plan(occupancy, goals[a], goals[b], rng=rng, budget=self.budget)
             samples += r.samples
             if r.success:
                 legs[(a, b)] = r.path
-            else:
-                missing.append((min(a, b), max(a, b)))
+                records[(a, b)] = self._record(a, b, r)
         t3 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": t3 - t2}
-        res = finish_tour(self.name, goals, weights, legs, tour.order, timings, samples, missing)
-        return res
+        return assemble_tour(
+            self.name, goals, weights, tour.order, legs, timings, records=records, samples=samples
+        )
 
 
-__all__ = ["AllPairsRRTStar", "EuclideanRRTStar", "failed_pair_cost", "finish_tour"]
+__all__ = ["AllPairsRRTStar", "EuclideanRRTStar"]

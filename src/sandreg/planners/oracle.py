@@ -8,10 +8,10 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.base import TourResult, failed_result, register_planner, stitch
+from sandreg.planners.base import TourResult, assemble_tour, failed_result, register_planner
 from sandreg.tsp import solve_tour
+from sandreg.tsp.solvers import TOUR_METHODS
 
 
 @register_planner("oracle")
@@ -25,6 +25,7 @@ class OraclePlanner:
     name = "oracle"
 
     def __init__(self, tour_method: str = "lkh") -> None:
+        TOUR_METHODS.get(tour_method)  # an unknown name fails here, before any work
         self.tour_method = tour_method
 
     def plan(
@@ -50,17 +51,7 @@ class OraclePlanner:
             )
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
-        legs = [sp.path(a, b) for a, b in itertools.pairwise(tour.order)]
-        path = stitch(legs)
+        legs = {(a, b): sp.path(a, b) for a, b in itertools.pairwise(tour.order)}
         t3 = time.perf_counter()
-        return TourResult(
-            planner=self.name,
-            success=True,
-            goals=goals,
-            order=tour.order,
-            legs=legs,
-            path=path,
-            cost=path_length(path),
-            weights=weights,
-            timings={"distances": t1 - t0, "tour": t2 - t1, "paths": t3 - t2, "total": t3 - t0},
-        )
+        timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": t3 - t2, "total": t3 - t0}
+        return assemble_tour(self.name, goals, weights, tour.order, legs, timings)

@@ -25,10 +25,11 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg.errors import GoalError, RegistryError
+from sandreg.errors import GoalError
 from sandreg.geometry.segments import FIXED_SCALE, path_length, segment_free_fixed
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.sampling import SamplerFactory, goal_biased
+from sandreg.planners.sampling import GoalBiasedSampler, Sampler, UniformSampler
+from sandreg.registry import Registry
 
 # meta_i slots
 _N, _GOAL_PARENT, _FIRST_IT, _REWIRES, _DONE = range(5)
@@ -62,6 +63,9 @@ class PlanResult:
         first_solution_samples / first_solution_cost / first_solution_time_s: when the first
             feasible path appeared (``-1`` / ``inf`` / ``nan`` if never).
         rewires: how many edges RRT* rewired.
+        sampler: the name of the sampler that drew the samples.
+        fell_back: True when that sampler could not sample as configured (an empty region:
+            it drew uniformly instead).
     """
 
     success: bool
@@ -77,6 +81,8 @@ class PlanResult:
     first_solution_cost: float = math.inf
     first_solution_time_s: float = math.nan
     rewires: int = 0
+    sampler: str = ""
+    fell_back: bool = False
 
 
 @njit(cache=True, inline="always")
@@ -269,9 +275,8 @@ class RRT:
 
     Args:
         step_size: the largest extension (pixels); also the goal connection distance.
-        goal_bias: probability of sampling the goal (the default sampler is goal-biased
-            uniform).
-        sampler: a factory ``(map, start, goal) -> Sampler`` (default: goal-biased uniform).
+        goal_bias: probability of sampling the goal with the default sampler (goal-biased
+            uniform); a query may pass its own sampler to :meth:`plan`.
         chunk: samples per compiled call between time-limit checks.
     """
 
@@ -282,13 +287,16 @@ class RRT:
         self,
         step_size: float = 8.0,
         goal_bias: float = 0.05,
-        sampler: SamplerFactory | None = None,
         chunk: int = 256,
     ) -> None:
-        if not step_size > 0:
-            raise ValueError(f"step_size must be > 0, got {step_size}")
+        if not (step_size > 0 and math.isfinite(step_size)):
+            raise ValueError(f"step_size must be a positive number, got {step_size}")
+        if not 0 <= goal_bias <= 1:
+            raise ValueError(f"goal_bias must be in [0, 1], got {goal_bias}")
+        if chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {chunk}")
         self.step_size = float(step_size)
-        self.sampler = sampler or goal_biased(goal_bias)
+        self.goal_bias = float(goal_bias)
         self.chunk = int(chunk)
 
     def radius_gamma(self, occupancy: OccupancyMap) -> float:
@@ -302,15 +310,26 @@ class RRT:
         *,
         rng: np.random.Generator,
         budget: Budget | None = None,
-        sampler: SamplerFactory | None = None,
+        sampler: Sampler | None = None,
     ) -> PlanResult:
-        """Plan from ``start`` to ``goal`` (``(x, y)`` pixel points)."""
+        """Plan from ``start`` to ``goal`` (``(x, y)`` pixel points).
+
+        Args:
+            rng: the random generator of this query.
+            budget: samples and time (default: 2000 samples, no time limit).
+            sampler: the sampler of this query (default: goal-biased uniform with this
+                planner's ``goal_bias``); the result names it and whether it fell back.
+        """
         t0 = time.perf_counter()
         budget = budget or Budget()
         s, g = _as_point(start, "start"), _as_point(goal, "goal")
         for p, what in ((s, "start"), (g, "goal")):
             if not occupancy.contains(p)[0] or not occupancy.point_free(p):
                 raise GoalError(f"{what} ({p[0]:g}, {p[1]:g}) is outside the map or in an obstacle")
+        if sampler is None:
+            sampler = GoalBiasedSampler(UniformSampler(occupancy), g, self.goal_bias)
+        query_sampler = sampler
+        sampler_name, fell_back = sampler.name, bool(sampler.fell_back)
         cap = budget.max_samples + 1
         nodes = np.zeros((cap, 2))
         nodes[0] = s
@@ -327,6 +346,8 @@ class RRT:
                 nodes[:1].copy(),
                 empty[1],
                 reason="goal unreachable: start and goal lie in different free components",
+                sampler=sampler_name,
+                fell_back=fell_back,
             )
         if occupancy.segment_free(s, g):
             path = np.stack([s, g])
@@ -341,8 +362,10 @@ class RRT:
                 first_solution_samples=0,
                 first_solution_cost=path_length(path),
                 first_solution_time_s=0.0,
+                sampler=sampler_name,
+                fell_back=fell_back,
             )
-        samples = (sampler or self.sampler)(occupancy, s, g).draw(rng, budget.max_samples)
+        samples = query_sampler.draw(rng, budget.max_samples)
         cost = np.zeros(cap)
         first_child = np.full(cap, -1, dtype=np.int64)
         next_sib = np.full(cap, -1, dtype=np.int64)
@@ -400,6 +423,8 @@ class RRT:
                 *tree,
                 reason=why,
                 rewires=int(meta_i[_REWIRES]),
+                sampler=sampler_name,
+                fell_back=fell_back,
             )
         chain = [gp]
         while parent[chain[-1]] >= 0:
@@ -417,6 +442,8 @@ class RRT:
             first_solution_cost=float(meta_f[0]),
             first_solution_time_s=first_time,
             rewires=int(meta_i[_REWIRES]),
+            sampler=sampler_name,
+            fell_back=fell_back,
         )
 
 
@@ -434,11 +461,12 @@ class RRTStar(RRT):
         self,
         step_size: float = 8.0,
         goal_bias: float = 0.05,
-        sampler: SamplerFactory | None = None,
         chunk: int = 256,
         gamma_factor: float = 1.0,
     ) -> None:
-        super().__init__(step_size, goal_bias, sampler, chunk)
+        super().__init__(step_size, goal_bias, chunk)
+        if not (gamma_factor > 0 and math.isfinite(gamma_factor)):
+            raise ValueError(f"gamma_factor must be a positive number, got {gamma_factor}")
         self.gamma_factor = float(gamma_factor)
 
     def radius_gamma(self, occupancy: OccupancyMap) -> float:
@@ -446,19 +474,12 @@ class RRTStar(RRT):
         return self.gamma_factor * 2.0 * math.sqrt(1.5) * math.sqrt(free_area / math.pi)
 
 
-_SINGLE: dict[str, type[RRT]] = {"rrt": RRT, "rrt-star": RRTStar}
-
-
-def list_single_planners() -> list[str]:
-    return sorted(_SINGLE)
+SINGLE_PLANNERS: Registry[type[RRT]] = Registry("single-query planner")
+SINGLE_PLANNERS.add("rrt", RRT)
+SINGLE_PLANNERS.add("rrt-star", RRTStar)
+list_single_planners = SINGLE_PLANNERS.names
 
 
 def get_single_planner(name: str, **options: Any) -> RRT:
-    try:
-        cls = _SINGLE[name]
-    except KeyError:
-        raise RegistryError(
-            f"unknown single-query planner {name!r}; "
-            f"choose from: {', '.join(list_single_planners())}"
-        ) from None
-    return cls(**options)
+    """A single-query planner by name (``rrt``, ``rrt-star``), configured with ``options``."""
+    return SINGLE_PLANNERS.get(name)(**options)

@@ -16,7 +16,6 @@ which keeps the tree-growing loop compiled and allocation-free).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -27,6 +26,15 @@ from sandreg.maps.occupancy import OccupancyMap
 
 @runtime_checkable
 class Sampler(Protocol):
+    """Draws points for one query; says what it is and whether it had to fall back."""
+
+    name: str
+
+    @property
+    def fell_back(self) -> bool:
+        """True when the sampler could not sample as configured (an empty region)."""
+        ...
+
     def draw(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         """``(n, 2)`` points."""
         ...
@@ -42,6 +50,9 @@ def _pixels_to_points(
 class UniformSampler:
     """Uniform over the free pixels of a map."""
 
+    name = "uniform"
+    fell_back = False
+
     def __init__(self, occupancy: OccupancyMap) -> None:
         self.rows, self.cols = np.nonzero(occupancy.free)
         if len(self.rows) == 0:
@@ -55,10 +66,16 @@ class UniformSampler:
 class GoalBiasedSampler:
     """The goal with probability ``p``, else ``base``."""
 
+    name = "goal-biased"
+
     def __init__(self, base: Sampler, goal: ArrayLike, p: float = 0.05) -> None:
         if not 0 <= p <= 1:
             raise ValueError(f"goal bias must be in [0, 1], got {p}")
         self.base, self.goal, self.p = base, np.asarray(goal, dtype=np.float64), p
+
+    @property
+    def fell_back(self) -> bool:
+        return self.base.fell_back
 
     def draw(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         pts = self.base.draw(rng, n)
@@ -74,6 +91,8 @@ class RegionSampler:
         region: ``(H, W)`` bool mask, or float weights >= 0 (e.g. predicted probabilities).
     """
 
+    name = "region"
+
     def __init__(self, occupancy: OccupancyMap, region: ArrayLike) -> None:
         reg = np.asarray(region)
         if reg.shape != occupancy.shape:
@@ -88,6 +107,10 @@ class RegionSampler:
         self.cdf = np.cumsum(flat) / total if not self.starved else None
         self.width = occupancy.width
 
+    @property
+    def fell_back(self) -> bool:
+        return self.starved
+
     def draw(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         if self.cdf is None:
             return self.fallback.draw(rng, n)
@@ -99,10 +122,16 @@ class RegionSampler:
 class HybridSampler:
     """Paper Eq. 12: ``region`` if ``rand() > k``, else ``goal_biased``."""
 
+    name = "hybrid"
+
     def __init__(self, region: Sampler, goal_biased: Sampler, k: float = 0.1) -> None:
         if not 0 <= k <= 1:
             raise ValueError(f"k must be in [0, 1], got {k}")
         self.region, self.goal_biased, self.k = region, goal_biased, k
+
+    @property
+    def fell_back(self) -> bool:
+        return self.region.fell_back or self.goal_biased.fell_back
 
     def draw(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         use_region = rng.random(n) > self.k
@@ -111,34 +140,15 @@ class HybridSampler:
         return np.where(use_region[:, None], a, b)
 
 
-SamplerFactory = Callable[[OccupancyMap, NDArray[np.float64], NDArray[np.float64]], Sampler]
-
-
-def uniform(
-    occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-) -> Sampler:
-    del start, goal
-    return UniformSampler(occupancy)
-
-
-def goal_biased(p: float = 0.05) -> SamplerFactory:
-    def make(
-        occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-    ) -> Sampler:
-        del start
-        return GoalBiasedSampler(UniformSampler(occupancy), goal, p)
-
-    return make
-
-
-def hybrid(region: ArrayLike, k: float = 0.1, p: float = 0.05) -> SamplerFactory:
-    """The S&Reg sampler for one query: ``region`` from the network, ``k`` from Eq. 12."""
-
-    def make(
-        occupancy: OccupancyMap, start: NDArray[np.float64], goal: NDArray[np.float64]
-    ) -> Sampler:
-        del start
-        gb = GoalBiasedSampler(UniformSampler(occupancy), goal, p)
-        return HybridSampler(RegionSampler(occupancy, region), gb, k)
-
-    return make
+def hybrid_sampler(
+    occupancy: OccupancyMap,
+    goal: ArrayLike,
+    region: ArrayLike,
+    *,
+    k: float = 0.1,
+    goal_bias: float = 0.05,
+) -> HybridSampler:
+    """The S&Reg sampler of one query (Eq. 12): ``region`` (mask or probabilities) with
+    probability ``1 - k``, else goal-biased uniform."""
+    gb = GoalBiasedSampler(UniformSampler(occupancy), goal, goal_bias)
+    return HybridSampler(RegionSampler(occupancy, region), gb, k)

@@ -25,8 +25,7 @@ from numpy.typing import NDArray
 
 from sandreg.geometry.segments import FIXED_SCALE
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.base import TourResult, register_planner, stitch
-from sandreg.planners.baselines import failed_pair_cost, finish_tour
+from sandreg.planners.base import TourResult, assemble_tour, register_planner, stitch
 from sandreg.planners.rrt import _free
 from sandreg.tsp import solve_tour
 
@@ -199,12 +198,9 @@ class SpaceFillingForest:
             dist = np.where(better, via, dist)
             nxt = np.where(better, nxt[:, k : k + 1], nxt)
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
-        missing = []
-        big = failed_pair_cost(occupancy, m)
-        weights = np.where(np.isfinite(dist), dist, big)
+        weights = dist  # inf where no route through the forest exists: reported, not filled
         for a, b in itertools.combinations(range(m), 2):
             if not np.isfinite(dist[a, b]):
-                missing.append((a, b))
                 continue
             hops, cur = [], a
             while cur != b:
@@ -216,10 +212,9 @@ class SpaceFillingForest:
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
-        res = finish_tour(self.name, goals, weights, legs, tour.order, timings, int(used), missing)
         direct = int(np.isfinite(edge_cost[np.triu_indices(m, 1)]).sum())
         note = f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes"
-        return res.replace(
-            message="; ".join(filter(None, [res.message, note])),
-            extras={"tree_nodes": nodes, "tree_parents": parent},
+        res = assemble_tour(
+            self.name, goals, weights, tour.order, legs, timings, samples=int(used), note=note
         )
+        return res.replace(extras={"tree_nodes": nodes, "tree_parents": parent})

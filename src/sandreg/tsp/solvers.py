@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg.errors import RegistryError
+from sandreg.registry import Registry
 
 MAX_EXACT_GOALS = 13
 # LKH multiplies every weight by its PRECISION (100) into a C int: keep entries near 1e7.
@@ -40,19 +40,9 @@ class Tour:
 
 
 TourSolver = Callable[[NDArray[np.float64]], list[int]]
-_METHODS: dict[str, TourSolver] = {}
-
-
-def register_tour_method(name: str) -> Callable[[TourSolver], TourSolver]:
-    def deco(fn: TourSolver) -> TourSolver:
-        _METHODS[name] = fn
-        return fn
-
-    return deco
-
-
-def list_tour_methods() -> list[str]:
-    return sorted(_METHODS)
+TOUR_METHODS: Registry[TourSolver] = Registry("tour method")
+register_tour_method = TOUR_METHODS.register
+list_tour_methods = TOUR_METHODS.names
 
 
 def _prepare(weights: ArrayLike) -> NDArray[np.float64]:
@@ -188,12 +178,7 @@ def solve_tour(weights: ArrayLike, method: str = "lkh") -> Tour:
         >>> solve_tour([[0, 1, 2], [1, 0, 1], [2, 1, 0]]).order
         [0, 1, 2, 0]
     """
-    try:
-        solver = _METHODS[method]
-    except KeyError:
-        raise RegistryError(
-            f"unknown tour method {method!r}; choose from: {', '.join(list_tour_methods())}"
-        ) from None
+    solver = TOUR_METHODS.get(method)
     w = _prepare(weights)
     order = _canonical(solver(w))
     if sorted(order[:-1]) != list(range(len(w))):  # pragma: no cover - solver contract

@@ -1,0 +1,30 @@
+"""``sandreg export-onnx``: write the network as an ONNX file for torch-free inference."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "export the network to ONNX (what sandreg plan runs on the CPU)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--weights", metavar="FILE.pt", help="checkpoint (default: the shipped one)")
+    p.add_argument("--out", required=True, metavar="FILE.onnx", help="the ONNX file to write")
+    p.add_argument(
+        "--fp32-weights",
+        action="store_true",
+        help="store the weights in float32 (default: float16 behind casts, half the size)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from sandreg._atomic import check_writable
+    from sandreg.models.checkpoint import read_checkpoint
+    from sandreg.models.export import export_onnx
+
+    check_writable(args.out)
+    if args.weights is not None:
+        read_checkpoint(args.weights)  # a missing or foreign file: one line, exit 2
+    path = export_onnx(args.out, args.weights, fp16_weights=not args.fp32_weights)
+    print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB)")
+    return 0

@@ -1,0 +1,158 @@
+"""The network as a pair predictor: maps of any size in, lengths and regions in map units out.
+
+Torch-free: the runtimes (:mod:`sandreg.models.inference` for PyTorch,
+:mod:`sandreg.models.runtime` for ONNX Runtime) supply only a batch forward pass; rendering
+the inputs, the network frame and the bookkeeping live here once.
+
+Inputs are drawn as in training (:func:`sandreg.data.sample.render_input`) but incrementally:
+the map is drawn once, and each pair only paints its two goal discs into a copy, inside a
+small window (byte-identical to ``render_input``; tested).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sandreg.data.sample import GOAL_RADIUS_PX
+from sandreg.maps.netframe import NetworkFrame
+from sandreg.maps.occupancy import OccupancyMap
+from sandreg.planners.predictor import PairPrediction
+
+_START_RGB = (255, 0, 0)
+_GOAL_RGB = (0, 0, 255)
+
+
+class PairRenderer:
+    """Draws network inputs for goal pairs on one ``(S, S)`` network-frame map.
+
+    Args:
+        occupied: ``(S, S)`` bool, the map in the network frame.
+        radius: goal disc radius (network pixels).
+    """
+
+    def __init__(self, occupied: NDArray[np.bool_], radius: float = GOAL_RADIUS_PX) -> None:
+        grey = np.where(np.asarray(occupied, dtype=bool), 0, 255).astype(np.uint8)
+        self.base = np.stack([grey, grey, grey])
+        self.radius = float(radius)
+        self.shape = grey.shape
+
+    def _disc(self, centre: NDArray[np.float64]) -> tuple[slice, slice, NDArray[np.bool_]]:
+        """The disc's window and its mask (pixel centres within ``radius``, as disc_mask)."""
+        h, w = self.shape
+        cx, cy = float(centre[0]), float(centre[1])
+        r = self.radius
+        r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))
+        c0, c1 = max(0, math.floor(cx - r - 1)), min(w, math.ceil(cx + r + 1))
+        if r0 >= r1 or c0 >= c1:
+            return slice(0, 0), slice(0, 0), np.zeros((0, 0), bool)
+        ys, xs = np.mgrid[r0:r1, c0:c1]
+        mask = np.hypot(xs + 0.5 - cx, ys + 0.5 - cy) <= r
+        return slice(r0, r1), slice(c0, c1), mask
+
+    def render_into(
+        self, out: NDArray[np.uint8], start: NDArray[np.float64], goal: NDArray[np.float64]
+    ) -> None:
+        """Write the ``(3, S, S)`` input of one pair into ``out``."""
+        out[...] = self.base
+        for centre, colour in ((start, _START_RGB), (goal, _GOAL_RGB)):
+            rs, cs, mask = self._disc(centre)
+            for ch in range(3):
+                out[ch, rs, cs][mask] = colour[ch]
+
+    def render(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.uint8]:
+        out = np.empty_like(self.base)
+        self.render_into(out, start, goal)
+        return out
+
+
+class NetRegions:
+    """Regions held compactly in the network frame (uint8), resampled to the map on demand.
+
+    ``K`` regions of a 256 px network cost ``K * 64 KiB`` whatever the map's size
+    (1,225 pairs for 50 goals: 80 MiB).
+    """
+
+    def __init__(self, frame: NetworkFrame, probs_u8: NDArray[np.uint8]) -> None:
+        self.frame = frame
+        self.probs_u8 = probs_u8
+
+    def __len__(self) -> int:
+        return len(self.probs_u8)
+
+    def __getitem__(self, k: int) -> NDArray[np.float32]:
+        return self.frame.to_map(self.probs_u8[k]).astype(np.float32) / np.float32(255.0)
+
+    def net(self, k: int) -> NDArray[np.float32]:
+        """Region ``k`` in the network frame (probabilities)."""
+        return self.probs_u8[k].astype(np.float32) / np.float32(255.0)
+
+
+class NetworkPairPredictor:
+    """A :class:`~sandreg.planners.predictor.PairPredictor` around a batch forward pass.
+
+    Subclasses implement :meth:`forward`: ``(B, 3, S, S)`` float32 inputs in [0, 1] ->
+    region probabilities ``(B, R, R)`` (any square resolution ``R``) and lengths ``(B,)``
+    normalised by the input's diagonal ``S * sqrt(2)``.
+
+    Args:
+        input_size: ``S``, the network's side.
+        batch_size: pairs per forward pass (bounds memory).
+    """
+
+    name = "network"
+
+    def __init__(self, input_size: int, batch_size: int = 16) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.input_size = int(input_size)
+        self.batch_size = int(batch_size)
+
+    def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+        raise NotImplementedError
+
+    def _batches(self, n: int) -> Iterator[tuple[int, int]]:
+        for i in range(0, n, self.batch_size):
+            yield i, min(n, i + self.batch_size)
+
+    def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
+        """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs."""
+        pts = np.asarray(pairs, dtype=np.float64)
+        if pts.ndim != 3 or pts.shape[1:] != (2, 2):
+            raise ValueError(f"pairs must have shape (K, 2, 2), got {pts.shape}")
+        t0 = time.perf_counter()
+        size = self.input_size
+        frame = NetworkFrame.fit(occupancy.shape, size)
+        renderer = PairRenderer(frame.occupancy_to_net(occupancy.occupied))
+        net_pts = frame.points_to_net(pts)
+        k = len(pts)
+        lengths = np.empty(k, dtype=np.float64)
+        regions: NDArray[np.uint8] | None = None
+        buf = np.empty((min(self.batch_size, max(k, 1)), 3, size, size), dtype=np.uint8)
+        render_s, infer_s = time.perf_counter() - t0, 0.0
+        for i, j in self._batches(k):
+            t1 = time.perf_counter()
+            for b in range(j - i):
+                renderer.render_into(buf[b], net_pts[i + b, 0], net_pts[i + b, 1])
+            x = buf[: j - i].astype(np.float32) * np.float32(1.0 / 255.0)
+            t2 = time.perf_counter()
+            probs, norm = self.forward(x)
+            if regions is None:
+                regions = np.empty((k, *probs.shape[-2:]), dtype=np.uint8)
+            regions[i:j] = np.rint(np.clip(probs, 0.0, 1.0) * 255.0)
+            lengths[i:j] = np.asarray(norm, dtype=np.float64) * size * math.sqrt(2.0)
+            t3 = time.perf_counter()
+            render_s += t2 - t1
+            infer_s += t3 - t2
+        if regions is None:
+            regions = np.empty((0, size, size), dtype=np.uint8)
+        region_frame = NetworkFrame.fit(occupancy.shape, regions.shape[-1])
+        return PairPrediction(
+            lengths=frame.lengths_to_map(lengths),
+            regions=NetRegions(region_frame, regions),
+            timings={"render": render_s, "inference": infer_s},
+        )

@@ -1,0 +1,68 @@
+"""What a learned planner needs from a network, as a protocol (no torch here).
+
+A :class:`PairPredictor` takes a map and ``K`` goal pairs and returns, in the *map's* frame,
+the predicted shortest-path length of each pair (pixels) and its promising region (a
+probability per map pixel).  The S&Reg network implements it
+(:mod:`sandreg.models.pairs`); the planner only sees this protocol, so it never imports
+torch and the network never knows about planners.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sandreg.maps.occupancy import OccupancyMap
+
+
+@runtime_checkable
+class RegionStack(Protocol):
+    """``K`` regions, each ``(H, W)`` float32 probabilities on the map's grid, on demand."""
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, k: int) -> NDArray[np.float32]: ...
+
+
+@dataclass(frozen=True)
+class PairPrediction:
+    """Predictions for ``K`` goal pairs of one map.
+
+    Attributes:
+        lengths: ``(K,)`` predicted shortest-path lengths in map pixels.
+        regions: the ``K`` promising regions on the map's grid (see :class:`RegionStack`).
+        timings: seconds spent, by stage (``render``, ``inference``).
+    """
+
+    lengths: NDArray[np.float64]
+    regions: RegionStack
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class PairPredictor(Protocol):
+    """Predicts lengths and regions for goal pairs on a map."""
+
+    name: str
+
+    def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
+        """``pairs``: ``(K, 2, 2)`` — pair k goes from ``pairs[k, 0]`` to ``pairs[k, 1]``,
+        points ``(x, y)`` in map pixels."""
+        ...
+
+
+class ArrayRegions:
+    """A :class:`RegionStack` over regions already on the map's grid (tests, oracles)."""
+
+    def __init__(self, regions: Sequence[NDArray[np.floating]] | NDArray[np.floating]) -> None:
+        self._regions = regions
+
+    def __len__(self) -> int:
+        return len(self._regions)
+
+    def __getitem__(self, k: int) -> NDArray[np.float32]:
+        return np.asarray(self._regions[k], dtype=np.float32)

@@ -1,0 +1,93 @@
+"""The network's runtimes: ONNX against PyTorch, the incremental renderer, torch-freedom."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sandreg.data.sample import render_input
+from sandreg.errors import OptionError
+from sandreg.maps import OccupancyMap
+from sandreg.models.pairs import PairRenderer
+from sandreg.models.runtime import OnnxPredictor, resolve_runtime, shipped_onnx_path
+from sandreg.planners.predictor import PairPredictor
+from sandreg.scenarios import load_scenario
+
+
+def test_incremental_rendering_is_byte_identical(rng) -> None:
+    occ = rng.random((256, 256)) < 0.3
+    renderer = PairRenderer(occ)
+    for _ in range(200):
+        # anywhere, including discs cut by the border and overlapping discs
+        a = rng.uniform(-4, 260, 2)
+        b = a + rng.normal(0, 4, 2) if rng.random() < 0.2 else rng.uniform(-4, 260, 2)
+        assert np.array_equal(renderer.render(a, b), render_input(occ, a, b))
+
+
+@pytest.fixture(scope="module")
+def torch_predictor():
+    from sandreg.models import load_model
+    from sandreg.models.inference import Predictor
+
+    return Predictor(load_model(), precision="fp32", batch_size=8)
+
+
+def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
+    onnx = OnnxPredictor()
+    pt = shipped_onnx_path().parent / "sreg-compact.pt"
+    meta = onnx.session.get_modelmeta().custom_metadata_map
+    assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    sc = load_scenario("complex")
+    pairs = np.stack([sc.goals[:6], sc.goals[6:12]], axis=1)
+    a = onnx.predict_pairs(sc.map, pairs)
+    b = torch_predictor.predict_pairs(sc.map, pairs)
+    np.testing.assert_allclose(a.lengths, b.lengths, rtol=2e-3)
+    for k in range(len(pairs)):
+        assert np.abs(a.regions[k] - b.regions[k]).max() <= 2 / 255
+    assert isinstance(onnx, PairPredictor) and isinstance(torch_predictor, PairPredictor)
+
+
+def test_predictions_come_back_in_the_map_frame(torch_predictor) -> None:
+    """A 600x400 map: regions on its grid, lengths in its pixels (the network sees 256 px)."""
+    sc = load_scenario("simple")
+    big = OccupancyMap(np.kron(sc.map.occupied, np.ones((2, 3), bool)))  # 2x rows, 3x columns
+    pairs = np.array([[[20.5, 20.5], [700.5, 420.5]]])
+    pred = OnnxPredictor().predict_pairs(big, pairs)
+    assert pred.regions[0].shape == big.shape
+    assert pred.lengths.shape == (1,)
+    straight = float(np.hypot(*(pairs[0, 1] - pairs[0, 0])))
+    assert 0.8 * straight < pred.lengths[0] < 2.0 * straight
+    assert set(pred.timings) == {"render", "inference"}
+
+
+def test_runtime_choice() -> None:
+    assert resolve_runtime("auto", "cpu", None) == "onnx"
+    assert resolve_runtime("auto", "cpu", "mine.pt") == "torch"
+    assert resolve_runtime("auto", "cuda", None) == "torch"
+    for args, message in [
+        (("onnx", "cuda", None), "CPU only"),
+        (("onnx", "cpu", "m.pt"), "needs .onnx"),
+        (("torch", "cpu", "m.onnx"), "needs .pt"),
+        (("fast", "cpu", None), "runtime must be"),
+        (("auto", "cpu", "m.txt"), ".pt or .onnx"),
+    ]:
+        with pytest.raises(OptionError, match=message):
+            resolve_runtime(*args)
+
+
+def test_planning_never_imports_torch(tmp_path) -> None:
+    code = (
+        "import sys, sandreg\n"
+        "assert 'torch' not in sys.modules, 'import sandreg'\n"
+        "from sandreg.cli.main import main\n"
+        f"rc = main(['plan', '--scenario', 'simple', '--json', {str(tmp_path / 'o.json')!r}])\n"
+        "assert rc == 0, rc\n"
+        "assert 'torch' not in sys.modules, 'sandreg plan'\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "sreg" in (tmp_path / "o.json").read_text()
