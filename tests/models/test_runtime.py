@@ -43,11 +43,15 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> No
     assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
     sc = load_scenario("complex")
     pairs = np.stack([sc.goals[:6], sc.goals[6:12]], axis=1)
+    assert meta["precision"] == "int8"
     a = onnx.predict_pairs(sc.map, pairs)
     b = torch_predictor.predict_pairs(sc.map, pairs)
-    np.testing.assert_allclose(a.lengths, b.lengths, rtol=2e-3)
+    # int8 against fp32 PyTorch: lengths within 1% (median) and 5% (each), regions (at 0.5)
+    # agree on 98% of the pixels
+    rel = np.abs(a.lengths - b.lengths) / b.lengths
+    assert np.median(rel) < 0.01 and rel.max() < 0.05
     for k in range(len(pairs)):
-        assert np.abs(a.regions[k] - b.regions[k]).max() <= 2 / 255
+        assert ((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() >= 0.98
     assert isinstance(onnx, PairPredictor) and isinstance(torch_predictor, PairPredictor)
 
 

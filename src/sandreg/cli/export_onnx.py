@@ -11,9 +11,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", metavar="FILE.pt", help="checkpoint (default: the shipped one)")
     p.add_argument("--out", required=True, metavar="FILE.onnx", help="the ONNX file to write")
     p.add_argument(
-        "--fp32-weights",
-        action="store_true",
-        help="store the weights in float32 (default: float16 behind casts, half the size)",
+        "--precision",
+        choices=("int8", "fp32"),
+        default="int8",
+        help="int8 (default, as shipped: quantised, ~1.6x faster) or fp32",
     )
 
 
@@ -25,6 +26,6 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.out)
     if args.weights is not None:
         read_checkpoint(args.weights)  # a missing or foreign file: one line, exit 2
-    path = export_onnx(args.out, args.weights, fp16_weights=not args.fp32_weights)
+    path = export_onnx(args.out, args.weights, precision=args.precision)
     print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB)")
     return 0

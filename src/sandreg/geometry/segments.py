@@ -41,7 +41,7 @@ def from_fixed(points: NDArray[np.int64]) -> NDArray[np.float64]:
     return np.asarray(points, dtype=np.float64) / _S
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _occ(occ: np.ndarray, r: int, c: int) -> bool:
     if r < 0 or c < 0 or r >= occ.shape[0] or c >= occ.shape[1]:
         return True

@@ -1,73 +1,83 @@
 """``sandreg export-onnx``: the network as an ONNX file that ONNX Runtime runs without torch.
 
 The graph takes ``image`` ``(B, 3, S, S)`` float32 in [0, 1] and returns ``region``
-``(B, 1, S, S)`` probabilities and ``length`` ``(B,)`` normalised by ``S * sqrt(2)``, exactly
-as :class:`~sandreg.models.sreg.SRegNet` does.  Its metadata holds ``model_name`` ("sreg"),
-the model's ``config`` (JSON) and the SHA-256 of the ``.pt`` file it came from.
+``(B, 1, R, R)`` probabilities at the UNet's own resolution ``R = S / input_downsample``
+(128 for the compact preset: the final bilinear upsampling is left to the caller, who
+resamples to the map's grid anyway) and ``length`` ``(B,)`` normalised by ``S * sqrt(2)``,
+the same length as :class:`~sandreg.models.sreg.SRegNet`'s.  One exact rewrite: each decode
+block applies its 1x1 ``reduce`` convolution before the nearest x2 upsampling instead of
+after (they commute), which is cheaper and lets ONNX Runtime keep its fast layouts.  Its
+metadata holds ``model_name`` ("sreg"), the model's ``config`` (JSON), the precision and the
+SHA-256 of the ``.pt`` file it came from.
 
-With ``fp16_weights`` (the default for shipping) every float weight is stored in half
-precision behind a ``Cast`` to float32, which ONNX Runtime folds into float32 constants when
-it loads the model: the file is half the size and the arithmetic stays float32 (the shipped
-``.pt`` weights are fp16 already, so nothing is lost).
+Precisions:
+
+* ``int8`` (shipped): static QDQ quantisation (per-channel int8 weights, uint8
+  activations, percentile calibration on 128 inputs drawn from sandreg's own map families,
+  seed 0), leaving the first convolution, the segmentation convolution and the fully
+  connected layers in float.  About 1.6x faster than float32 on the CPU; the accuracy is
+  measured in docs/MODEL.md.
+* ``fp32``: float32 throughout (batch norm folded into the convolutions by the exporter;
+  lengths agree with PyTorch's to about 1e-4 relative).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
 import os
+import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
+from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
 from sandreg.models.checkpoint import load_model, shipped_weights_path
+from sandreg.models.sreg import SRegNet
 
 OPSET = 17
 
 
-class _Exported(torch.nn.Module):
-    def __init__(self, model: torch.nn.Module) -> None:
+PRECISIONS = ("int8", "fp32")
+CALIBRATION_INPUTS = 128
+
+
+class InnerResolution(torch.nn.Module):
+    """:class:`SRegNet`'s forward pass, stopped before the final upsampling (see above)."""
+
+    def __init__(self, model: SRegNet) -> None:
         super().__init__()
         self.model = model
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.model(x)
-        return out.region, out.length
+        m = self.model
+        d = m.config.input_downsample
+        if d > 1:
+            x = F.avg_pool2d(x, d)
+        feats = m.encoder(x)
+        y = feats[-1]
+        for se, block, skip in zip(m.decoder.se, m.decoder.blocks, reversed(feats[:-1])):
+            # == block(se(y), skip): a 1x1 convolution commutes with nearest upsampling
+            y = F.interpolate(block.reduce(se(y)), scale_factor=2, mode="nearest")
+            y = block.convs(torch.cat([y, skip], dim=1))
+        region = torch.sigmoid(m.seg_head(y))
+        return region, m.reg_head(region)
 
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _fp16_initializers(model: Any) -> None:
-    """Store float32 initializers as float16 behind Cast nodes (folded back at load)."""
-    import onnx
-    from onnx import helper, numpy_helper
-
-    graph = model.graph
-    casts = []
-    for init in list(graph.initializer):
-        if init.data_type != onnx.TensorProto.FLOAT:
-            continue
-        arr = numpy_helper.to_array(init)
-        if arr.size < 16:  # scalars and tiny vectors: not worth a node
-            continue
-        half_name = init.name + "__fp16"
-        graph.initializer.remove(init)
-        graph.initializer.append(numpy_helper.from_array(arr.astype(np.float16), half_name))
-        casts.append(helper.make_node("Cast", [half_name], [init.name], to=onnx.TensorProto.FLOAT))
-    for k, node in enumerate(casts):
-        graph.node.insert(k, node)
-
-
-def _export(model: torch.nn.Module, example: torch.Tensor, buf: io.BytesIO) -> None:
+def _export(model: SRegNet, example: torch.Tensor, buf: io.BytesIO) -> None:
     torch.onnx.export(
-        _Exported(model),
+        InnerResolution(model),
         (example,),
         buf,  # type: ignore[arg-type]  # a file object works too (torch documents it)
         input_names=["image"],
@@ -78,14 +88,88 @@ def _export(model: torch.nn.Module, example: torch.Tensor, buf: io.BytesIO) -> N
     )
 
 
+def calibration_images(n: int = CALIBRATION_INPUTS, seed: int = 0) -> NDArray[np.float32]:
+    """``(n, 3, 256, 256)`` network inputs on maps of every family, two random free goals."""
+    from sandreg.data.sample import render_input
+    from sandreg.maps.families import generate_map, list_families
+
+    rng = np.random.default_rng(seed)
+    families = list_families()
+    out = np.empty((n, 3, 256, 256), dtype=np.float32)
+    for k in range(n):
+        occ = generate_map(families[k % len(families)], rng)
+        rows, cols = np.nonzero(~occ)
+        i, j = rng.choice(len(rows), 2, replace=False)
+        a = np.array([cols[i] + 0.5, rows[i] + 0.5])
+        b = np.array([cols[j] + 0.5, rows[j] + 0.5])
+        out[k] = render_input(occ, a, b).astype(np.float32) / np.float32(255.0)
+    return out
+
+
+def _quantize_int8(proto: Any, workdir: Path) -> Any:
+    """Static int8 QDQ quantisation of the float graph ``proto`` (see the module docstring)."""
+    import onnx
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    src, prep, dst = workdir / "fp32.onnx", workdir / "prep.onnx", workdir / "int8.onnx"
+    onnx.save(proto, str(src))
+    quant_pre_process(str(src), str(prep), skip_symbolic_shape=True)
+    nodes = [n for n in onnx.load(str(prep)).graph.node if n.op_type in ("Conv", "Gemm")]
+    # float where quantisation costs accuracy: the input convolution, the region's
+    # convolution and the length head's fully connected layers
+    keep_float = [
+        n.name for k, n in enumerate(nodes) if k == 0 or "seg_head" in n.name or n.op_type == "Gemm"
+    ]
+    with contextlib.redirect_stdout(io.StringIO()):  # the calibrator prints its settings
+        _quantize(prep, dst, keep_float)
+    return onnx.load(str(dst))
+
+
+def _quantize(prep: Path, dst: Path, keep_float: list[str]) -> None:
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        CalibrationMethod,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+
+    class Reader(CalibrationDataReader):  # type: ignore[misc]
+        def __init__(self, images: NDArray[np.float32], batch: int = 8) -> None:
+            self.batches = [images[i : i + batch] for i in range(0, len(images), batch)]
+            self.it = iter(self.batches)
+
+        def get_next(self) -> dict[str, NDArray[np.float32]] | None:
+            x = next(self.it, None)
+            return None if x is None else {"image": x}
+
+        def rewind(self) -> None:
+            self.it = iter(self.batches)
+
+    quantize_static(
+        str(prep),
+        str(dst),
+        Reader(calibration_images()),
+        quant_format=QuantFormat.QDQ,
+        per_channel=True,
+        activation_type=QuantType.QUInt8,
+        weight_type=QuantType.QInt8,
+        calibrate_method=CalibrationMethod.Percentile,
+        nodes_to_exclude=keep_float,
+    )
+
+
 def export_onnx(
     out: str | os.PathLike[str],
     weights: str | os.PathLike[str] | None = None,
     *,
-    fp16_weights: bool = True,
+    precision: str = "int8",
 ) -> Path:
     """Write ``weights`` (default: the shipped ``.pt``) as an ONNX file at ``out``."""
     import onnx
+
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
 
     src = Path(weights) if weights is not None else shipped_weights_path()
     model = load_model(src).eval()
@@ -96,13 +180,16 @@ def export_onnx(
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         _export(model, example, buf)
     proto = onnx.load_from_string(buf.getvalue())
-    if fp16_weights:
-        _fp16_initializers(proto)
+    if precision == "int8":
+        with tempfile.TemporaryDirectory() as tmp:
+            proto = _quantize_int8(proto, Path(tmp))
     meta = {
         "model_name": model.model_name,
         "config": json.dumps(model.config.to_dict(), sort_keys=True),
         "source_sha256": _sha256(src),
         "source": src.name,
+        "precision": precision,
+        "region_resolution": str(size // model.config.input_downsample),
     }
     del proto.metadata_props[:]
     for key, value in meta.items():

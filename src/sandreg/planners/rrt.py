@@ -85,7 +85,7 @@ class PlanResult:
     fell_back: bool = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _fx(v: float, scale: int) -> int:
     return int(round(v * scale))  # noqa: RUF046  (numba: keep the int)
 

@@ -1,0 +1,31 @@
+"""Build hook: compile the numba kernels into the package while it is built (see
+``src/sandreg/_warmup.py``), so that the first run after ``pip install .`` loads them instead
+of spending seconds compiling.  A failure here only costs that head start, never the build."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+
+class BuildPyWithKernels(build_py):
+    def run(self) -> None:
+        super().run()
+        if os.environ.get("SANDREG_SKIP_WARMUP") == "1":
+            return
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        # the build's own path first (pip's isolated build environment lives on sys.path)
+        env["PYTHONPATH"] = os.pathsep.join([os.path.abspath(self.build_lib), *sys.path])
+        try:
+            subprocess.run(
+                [sys.executable, "-m", "sandreg._warmup"], env=env, check=True, timeout=600
+            )
+        except (OSError, subprocess.SubprocessError) as exc:
+            print(f"sandreg: kernels not precompiled ({exc}); they compile on first use")
+
+
+setup(cmdclass={"build_py": BuildPyWithKernels})

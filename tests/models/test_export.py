@@ -1,0 +1,58 @@
+"""``sandreg export-onnx``: the exported graph computes what the PyTorch network computes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from sandreg.models import load_model
+from sandreg.models.export import InnerResolution, export_onnx
+from sandreg.models.runtime import OnnxPredictor
+from sandreg.scenarios import load_scenario
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+def _inputs(n: int = 4) -> torch.Tensor:
+    from sandreg.data.sample import render_input
+
+    sc = load_scenario("complex")
+    imgs = [render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 1]) for k in range(n)]
+    return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)
+
+
+def test_inner_resolution_rewrite_is_exact(model) -> None:
+    """Reduce-before-upsample gives the network's own pre-upsampling logits and lengths."""
+    x = _inputs()
+    seen = {}
+    hook = model.seg_head.register_forward_hook(lambda m, i, o: seen.update(logits=o))
+    with torch.no_grad():
+        out = model(x)
+        region, length = InnerResolution(model)(x)
+    hook.remove()
+    assert region.shape == (4, 1, 128, 128)
+    torch.testing.assert_close(region, torch.sigmoid(seen["logits"]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(length, out.length, atol=1e-5, rtol=1e-5)
+
+
+def test_fp32_export_runs_in_onnxruntime_like_pytorch(model, tmp_path) -> None:
+    path = export_onnx(tmp_path / "m.onnx", precision="fp32")
+    onnx = OnnxPredictor(path)
+    x = _inputs()
+    region, length = onnx.forward(x.numpy())
+    with torch.no_grad():
+        ref_region, ref_length = InnerResolution(model)(x)
+    np.testing.assert_allclose(length, ref_length.numpy(), rtol=1e-3)  # folded batch norm
+    np.testing.assert_allclose(region, ref_region[:, 0].numpy(), atol=1e-4)
+    meta = onnx.session.get_modelmeta().custom_metadata_map
+    assert meta["precision"] == "fp32" and meta["region_resolution"] == "128"
+
+
+def test_export_refuses_an_unknown_precision(tmp_path) -> None:
+    with pytest.raises(ValueError, match="precision"):
+        export_onnx(tmp_path / "m.onnx", precision="int4")
+    assert not list(tmp_path.iterdir())
