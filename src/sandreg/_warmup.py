@@ -20,7 +20,7 @@ def compile_kernels() -> float:
     from sandreg.geometry.paths import shorten_path
     from sandreg.maps.occupancy import OccupancyMap
     from sandreg.planners import get_planner
-    from sandreg.planners.rrt import RRTStar, RRT, Budget
+    from sandreg.planners.rrt import RRT, Budget, RRTStar
 
     t0 = time.perf_counter()
     grid = np.zeros((24, 24), dtype=bool)

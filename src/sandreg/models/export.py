@@ -39,6 +39,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
+from sandreg.models.blocks import DecodeBlock
 from sandreg.models.checkpoint import load_model, shipped_weights_path
 from sandreg.models.sreg import SRegNet
 
@@ -63,7 +64,8 @@ class InnerResolution(torch.nn.Module):
             x = F.avg_pool2d(x, d)
         feats = m.encoder(x)
         y = feats[-1]
-        for se, block, skip in zip(m.decoder.se, m.decoder.blocks, reversed(feats[:-1])):
+        blocks: list[DecodeBlock] = list(m.decoder.blocks)  # type: ignore[arg-type]
+        for se, block, skip in zip(m.decoder.se, blocks, reversed(feats[:-1])):
             # == block(se(y), skip): a 1x1 convolution commutes with nearest upsampling
             y = F.interpolate(block.reduce(se(y)), scale_factor=2, mode="nearest")
             y = block.convs(torch.cat([y, skip], dim=1))
@@ -79,7 +81,7 @@ def _export(model: SRegNet, example: torch.Tensor, buf: io.BytesIO) -> None:
     torch.onnx.export(
         InnerResolution(model),
         (example,),
-        buf,  # type: ignore[arg-type]  # a file object works too (torch documents it)
+        buf,  # type: ignore[arg-type]  # a file object works too
         input_names=["image"],
         output_names=["region", "length"],
         dynamic_axes={"image": {0: "batch"}, "region": {0: "batch"}, "length": {0: "batch"}},
@@ -134,7 +136,7 @@ def _quantize(prep: Path, dst: Path, keep_float: list[str]) -> None:
         quantize_static,
     )
 
-    class Reader(CalibrationDataReader):  # type: ignore[misc]
+    class Reader(CalibrationDataReader):
         def __init__(self, images: NDArray[np.float32], batch: int = 8) -> None:
             self.batches = [images[i : i + batch] for i in range(0, len(images), batch)]
             self.it = iter(self.batches)
