@@ -80,15 +80,17 @@ def draw_tour(ax: Any, result: TourResult) -> None:
             ax.plot(leg[:, 0], leg[:, 1], "--", color="magenta", lw=2.0, zorder=4.5)
 
 
-def draw_leg_regions(ax: Any, result: TourResult, shape: tuple[int, int]) -> None:
-    """The predicted regions of the tour's legs, one translucent colour per leg."""
+def draw_leg_regions(ax: Any, result: TourResult, occupancy: OccupancyMap) -> None:
+    """The predicted regions of the tour's legs (their free pixels), a colour per leg."""
     regions = result.extras.get("leg_regions", [])
     if not regions:
         return
-    h, w = shape
+    h, w = occupancy.shape
+    free = occupancy.free
     rgba = np.zeros((h, w, 4))
     palette = [(0.12, 0.47, 0.71), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74), (0.55, 0.34, 0.29)]
-    for k, (_, _, mask) in enumerate(regions):
+    for k, (_, _, region) in enumerate(regions):
+        mask = region & free
         colour = palette[k % len(palette)]
         rgba[mask, :3] = colour
         rgba[mask, 3] = np.minimum(rgba[mask, 3] + 0.22, 0.6)
@@ -110,7 +112,7 @@ def save_tour_image(
         draw_map(ax, occupancy)
         for region in result.extras.get("regions", []):
             draw_region(ax, region, occupancy.shape)
-        draw_leg_regions(ax, result, occupancy.shape)
+        draw_leg_regions(ax, result, occupancy)
         draw_tour(ax, result)
         draw_goals(ax, result.goals)
         if title is None:

@@ -20,6 +20,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pl.add_argument("--no-ompl", action="store_true", help="skip OMPL even if installed")
     pl.add_argument("--json", default="bench-planners.json", metavar="OUT")
     pl.set_defaults(_action=_planners)
+    sr = sub.add_parser("sreg", help="the S&Reg planner end to end: costs, stages, processes")
+    sr.add_argument("--scenarios", default="simple,complex,complex-24")
+    sr.add_argument("--seeds", type=_positive, default=20)
+    sr.add_argument("--no-processes", action="store_true", help="skip the whole-process timings")
+    sr.add_argument("--many-goals", type=int, default=50, help="goals of the memory case (0: skip)")
+    sr.add_argument("--json", default="bench-sreg.json", metavar="OUT")
+    sr.set_defaults(_action=_sreg)
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
+def _sreg(args: argparse.Namespace) -> int:
+    from sandreg._atomic import atomic_open, check_writable
+    from sandreg.bench.sreg import bench_sreg, format_table
+    from sandreg.scenarios import load_scenario
+
+    check_writable(args.json)
+    names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    for name in names:
+        load_scenario(name)  # an unknown name: one line, exit 2, before any work
+    doc = bench_sreg(
+        names,
+        seeds=args.seeds,
+        processes=not args.no_processes,
+        many_goals=args.many_goals,
+        progress=lambda s: print(f"  {s}", file=sys.stderr),
+    )
+    print(format_table(doc))
+    with atomic_open(args.json) as fh:
+        json.dump(doc, fh, indent=1, allow_nan=False)
+    print(f"wrote {args.json}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
+from typing import Any
 
 from sandreg.data.sample import Sample
 
@@ -26,7 +27,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="REPORT_DIR")
     p.add_argument("--max", type=int, default=None, help="evaluate at most this many cases")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto")
+    p.add_argument(
+        "--precision",
+        choices=("auto", "bf16", "fp32"),
+        default="auto",
+        help="torch runtime: autocast precision",
+    )
+    p.add_argument(
+        "--runtime",
+        choices=("torch", "onnx"),
+        default="torch",
+        help="torch (default; the shipped .pt) or onnx (the shipped int8 .onnx, as planning runs)",
+    )
     p.add_argument("--batch-size", type=int, default=32)
 
 
@@ -34,13 +46,28 @@ def run(args: argparse.Namespace) -> int:
     import logging
 
     from sandreg.evaluation import evaluate_samples, write_report
-    from sandreg.models.checkpoint import load_model, shipped_weights_path
-    from sandreg.models.inference import Predictor
+    from sandreg.models.checkpoint import shipped_weights_path
+    from sandreg.models.runtime import load_predictor, shipped_onnx_path
 
-    model = load_model(args.weights, device=args.device)
-    predictor = Predictor(
-        model, device=args.device, precision=args.precision, batch_size=args.batch_size
-    )
+    if args.runtime == "torch":
+        from sandreg.models.checkpoint import load_model
+        from sandreg.models.inference import Predictor
+        from sandreg.models.runtime import check_device
+
+        check_device(args.device)
+        model = load_model(args.weights, device=args.device)
+        predictor: Any = Predictor(
+            model, device=args.device, precision=args.precision, batch_size=args.batch_size
+        )
+        precision = predictor.precision
+        weights = args.weights or shipped_weights_path()
+    else:
+        predictor = load_predictor(
+            args.weights, device=args.device, runtime="onnx", batch_size=args.batch_size
+        )
+        meta = predictor.session.get_modelmeta().custom_metadata_map
+        precision = f"onnx {meta.get('precision', '?')}"
+        weights = args.weights or shipped_onnx_path()
     skipped: list[dict[str, object]] = []
     if args.cemp:
         from sandreg.data.cemp import CempSplit, UnreachableCase
@@ -51,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         def gen() -> Iterator[Sample]:
             for c in cases:
                 try:
-                    yield split.sample(c, size=model.config.input_size)
+                    yield split.sample(c, size=predictor.input_size)
                 except UnreachableCase as exc:
                     logging.getLogger(__name__).warning("%s", exc)
                     skipped.append({"case": c, "reason": str(exc)})
@@ -69,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
     ev = evaluate_samples(predictor, samples, batch_size=args.batch_size)
     ev.skipped = skipped
     info = {
-        "weights": str(args.weights or shipped_weights_path()),
-        "precision": predictor.precision,
+        "weights": str(weights),
+        "precision": precision,
         **source,
     }
     m = write_report(ev, args.out, info=info)
@@ -90,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"
     )
     print(
-        f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({predictor.precision})"
+        f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({precision})"
     )
     print(f"wrote {args.out}/metrics.json, predictions.csv, lengths.png, regions.png")
     return 0

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -46,20 +44,3 @@ class Predictor(NetworkPairPredictor):
             with autocast(self.device, self.precision):
                 out = self.model(t)
             return out.region.float()[:, 0].cpu().numpy(), out.length.float().cpu().numpy()
-
-    def predict_images(
-        self, images: Sequence[NDArray[np.uint8]] | NDArray[np.uint8]
-    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
-        """Regions ``(N, H, W)`` (probabilities) and lengths ``(N,)`` in input pixels."""
-        n = len(images)
-        size = self.input_size
-        regions = np.empty((n, size, size), dtype=np.float32)
-        lengths = np.empty(n, dtype=np.float64)
-        for i, j in self._batches(n):
-            chunk = np.stack(list(images[i:j]))
-            if chunk.shape[1:] != (3, size, size):
-                raise ValueError(f"inputs must be (3, {size}, {size}), got {chunk.shape[1:]}")
-            reg, norm = self.forward(chunk.astype(np.float32) / np.float32(255.0))
-            regions[i:j] = reg
-            lengths[i:j] = norm.astype(np.float64) * self.diagonal
-        return regions, lengths
