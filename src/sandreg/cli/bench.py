@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from sandreg.cli.types import positive_int
+
 HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
 
 
@@ -22,21 +24,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pl.set_defaults(_action=_planners)
     sr = sub.add_parser("sreg", help="the S&Reg planner end to end: costs, stages, processes")
     sr.add_argument("--scenarios", default="simple,complex,complex-24")
-    sr.add_argument("--seeds", type=_positive, default=20)
+    sr.add_argument("--seeds", type=positive_int, default=20)
     sr.add_argument("--no-processes", action="store_true", help="skip the whole-process timings")
     sr.add_argument("--many-goals", type=int, default=50, help="goals of the memory case (0: skip)")
     sr.add_argument("--json", default="bench-sreg.json", metavar="OUT")
     sr.set_defaults(_action=_sreg)
-
-
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return v
 
 
 def _sreg(args: argparse.Namespace) -> int:

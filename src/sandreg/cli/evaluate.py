@@ -116,8 +116,6 @@ def run(args: argparse.Namespace) -> int:
         f"coverage          {m['coverage']:.1%} of the exact path inside the region "
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"
     )
-    print(
-        f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({precision})"
-    )
+    print(f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({precision})")
     print(f"wrote {args.out}/metrics.json, predictions.csv, lengths.png, regions.png")
     return 0

@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from sandreg._atomic import atomic_open, check_writable
+from sandreg.cli.types import nonneg_float, nonneg_int, positive_float, positive_int, unit_float
 from sandreg.errors import GoalError
 from sandreg.goals import load_goals, parse_goals
 from sandreg.maps.io import load_map
@@ -200,51 +201,6 @@ def report(result: TourResult) -> None:
     if result.samples is not None:
         print(f"samples  {result.samples}")
     print("timings  " + "  ".join(f"{k} {v * 1e3:.1f} ms" for k, v in result.timings.items()))
-
-
-def _number(text: str, kind: type, what: str) -> Any:
-    try:
-        value = kind(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-    if isinstance(value, float) and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-    return value
-
-
-def nonneg_int(text: str) -> int:
-    v = _number(text, int, "an integer >= 0")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return int(v)
-
-
-def positive_int(text: str) -> int:
-    v = _number(text, int, "an integer >= 1")
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return int(v)
-
-
-def nonneg_float(text: str) -> float:
-    v = _number(text, float, "a number >= 0")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return float(v)
-
-
-def positive_float(text: str) -> float:
-    v = _number(text, float, "a number > 0")
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return float(v)
-
-
-def unit_float(text: str) -> float:
-    v = _number(text, float, "a number in [0, 1]")
-    if not 0 <= v <= 1:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
-    return float(v)
 
 
 def key_value(text: str) -> tuple[str, Any]:

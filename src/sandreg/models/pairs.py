@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,6 +119,24 @@ class NetworkPairPredictor:
         for i in range(0, n, self.batch_size):
             yield i, min(n, i + self.batch_size)
 
+    def predict_images(
+        self, images: Sequence[NDArray[np.uint8]] | NDArray[np.uint8]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """Regions ``(N, S, S)`` (probabilities; a lower-resolution output is enlarged by
+        nearest neighbour) and lengths ``(N,)`` in input pixels, for rendered inputs."""
+        n, size = len(images), self.input_size
+        regions = np.empty((n, size, size), dtype=np.float32)
+        lengths = np.empty(n, dtype=np.float64)
+        for i, j in self._batches(n):
+            chunk = np.stack(list(images[i:j]))
+            if chunk.shape[1:] != (3, size, size):
+                raise ValueError(f"inputs must be (3, {size}, {size}), got {chunk.shape[1:]}")
+            probs, norm = self.forward(chunk.astype(np.float32) / np.float32(255.0))
+            f = size // probs.shape[-1]
+            regions[i:j] = np.repeat(np.repeat(probs, f, axis=-2), f, axis=-1) if f > 1 else probs
+            lengths[i:j] = np.asarray(norm, dtype=np.float64) * size * math.sqrt(2.0)
+        return regions, lengths
+
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs."""
         pts = np.asarray(pairs, dtype=np.float64)
@@ -138,7 +156,7 @@ class NetworkPairPredictor:
             t1 = time.perf_counter()
             for b in range(j - i):
                 renderer.render_into(buf[b], net_pts[i + b, 0], net_pts[i + b, 1])
-            x = buf[: j - i].astype(np.float32) * np.float32(1.0 / 255.0)
+            x = buf[: j - i].astype(np.float32) / np.float32(255.0)
             t2 = time.perf_counter()
             probs, norm = self.forward(x)
             if regions is None:
