@@ -57,6 +57,35 @@ def complex_map() -> np.ndarray:
     return occ
 
 
+def paper_complex_map() -> np.ndarray:
+    """The complex map's layout (nine rooms, one gap per wall stretch, dense blocks) with gaps
+    of 12-16 px: wide enough for the paper's baselines (8 px RRT* steps) to cross them
+    within 2000 samples, as the paper's baselines do in its complex scenario."""
+    rng = np.random.default_rng(2024)
+    occ = np.zeros((N, N), dtype=bool)
+    walls = (84, 170)
+    for w in walls:
+        occ[:, w : w + 6] = True
+        occ[w : w + 6, :] = True
+    stretches = [(0, walls[0]), (walls[0] + 6, walls[1]), (walls[1] + 6, N)]
+    for w in walls:
+        for a, b in stretches:
+            width = int(rng.integers(12, 17))
+            g = int(rng.integers(a + 8, b - width - 8))
+            occ[g : g + width, w : w + 6] = False
+            g = int(rng.integers(a + 8, b - width - 8))
+            occ[w : w + 6, g : g + width] = False
+    for _ in range(45):
+        h, w = int(rng.integers(5, 18)), int(rng.integers(5, 18))
+        r, c = int(rng.integers(0, N - h)), int(rng.integers(0, N - w))
+        trial = occ.copy()
+        trial[r : r + h, c : c + w] = True
+        _, n = ndimage.label(~trial)
+        if n == 1:
+            occ = trial
+    return occ
+
+
 def pick_goals(
     occ: np.ndarray, m: int, seed: int, clearance: float = 5.0, spacing: float = 28.0
 ) -> list[list[float]]:
@@ -103,6 +132,23 @@ def main() -> None:
         "complex.png",
         pick_goals(c, 24, 3, spacing=28),
         "the complex map with 24 goals (paper Sec. IV-C)",
+    )
+    pc = paper_complex_map()
+    goals24 = pick_goals(pc, 24, 5, spacing=30)
+    save(
+        "paper-complex",
+        pc,
+        "paper-complex.png",
+        goals24[:12],
+        "256x256, nine rooms joined by 12-16 px gaps, dense blocks, 12 goals "
+        "(modelled on paper Fig. 8, complex; the baselines can cross its gaps)",
+    )
+    save(
+        "paper-complex-24",
+        pc,
+        "paper-complex.png",
+        goals24,
+        "the paper-complex map with 24 goals; its first N are the goal sweep's (paper Fig. 12)",
     )
 
 

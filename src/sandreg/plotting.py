@@ -220,3 +220,101 @@ def save_length_scatter(
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
+
+
+def save_bench_boxes(
+    path: str | os.PathLike[str],
+    data: dict[str, dict[str, list[float]]],
+    failures: dict[str, dict[str, int]],
+    *,
+    ylabel: str,
+    reference: dict[str, float] | None = None,
+) -> None:
+    """Box plots per scenario (one panel each) and algorithm; failed runs counted under
+    each box, the exact optimum (``reference``) as a dashed line (paper Figs. 10, 11)."""
+    plt = _pyplot()
+    scenarios = list(data)
+    fig, axs = plt.subplots(1, len(scenarios), figsize=(4.2 * len(scenarios), 4), squeeze=False)
+    for ax, s in zip(axs[0], scenarios):
+        labels = list(data[s])
+        values = [data[s][a] if data[s][a] else [np.nan] for a in labels]
+        ax.boxplot(values, showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1))
+        ax.set_xticklabels(
+            [f"{a}\n{failures[s][a]} failed" if failures[s][a] else a for a in labels],
+            rotation=30,
+            ha="right",
+            fontsize=7,
+        )
+        if reference is not None:
+            ax.axhline(reference[s], ls="--", color="k", lw=1, label="exact optimum")
+            ax.legend(fontsize=7)
+        ax.set_title(s, fontsize=9)
+        ax.set_ylabel(ylabel)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def save_bench_sweep(path: str | os.PathLike[str], series: dict[str, list[dict[str, Any]]]) -> None:
+    """Cost / optimum and time against the number of goals, medians with IQR bands; goal
+    counts with failed runs are marked with their count (paper Fig. 12)."""
+    plt = _pyplot()
+    fig, (ac, at) = plt.subplots(1, 2, figsize=(10, 4))
+    for name, pts in series.items():
+        x = np.array([p["goals"] for p in pts], dtype=float)
+        for ax, key in ((ac, "cost"), (at, "time")):
+            med = np.array([np.nan if p[key]["median"] is None else p[key]["median"] for p in pts])
+            q1 = np.array([np.nan if p[key]["q1"] is None else p[key]["q1"] for p in pts])
+            q3 = np.array([np.nan if p[key]["q3"] is None else p[key]["q3"] for p in pts])
+            (line,) = ax.plot(x, med, "-o", ms=3, label=name)
+            ax.fill_between(x, q1, q3, color=line.get_color(), alpha=0.18)
+        for p in pts:
+            if p["failures"]:
+                ac.annotate(
+                    f"{p['failures']}/{p['runs']} failed",
+                    (p["goals"], 1.0),
+                    fontsize=6,
+                    rotation=90,
+                    va="bottom",
+                )
+    ac.set_ylabel("tour cost / exact optimum (successful runs)")
+    at.set_ylabel("time (s)")
+    at.set_yscale("log")
+    for ax in (ac, at):
+        ax.set_xlabel("goals")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def save_bench_paths(
+    path: str | os.PathLike[str],
+    rows: dict[
+        str, tuple[OccupancyMap, NDArray[np.float64], dict[str, NDArray[np.float64] | None]]
+    ],
+) -> None:
+    """One closed path per algorithm (columns) and scenario (rows) (paper Fig. 9)."""
+    plt = _pyplot()
+    cols = max(len(r[2]) for r in rows.values())
+    fig, axs = plt.subplots(len(rows), cols, figsize=(2.6 * cols, 2.7 * len(rows)), squeeze=False)
+    for i, (scenario, (occupancy, goals, paths)) in enumerate(rows.items()):
+        for j, (name, p) in enumerate(paths.items()):
+            ax = axs[i, j]
+            draw_map(ax, occupancy)
+            if p is not None and len(p):
+                ax.plot(p[:, 0], p[:, 1], "-", color="tab:orange", lw=1.2)
+                title = (
+                    f"{name}\n{scenario}: {float(np.sum(np.hypot(*np.diff(p, axis=0).T))):.0f} px"
+                )
+            else:
+                title = f"{name}\n{scenario}: failed"
+            ax.scatter(goals[:, 0], goals[:, 1], s=12, c="tab:red", zorder=5)
+            ax.set_title(title, fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)

@@ -42,3 +42,71 @@ def test_bench_planners_table_and_json(tmp_path) -> None:
     except ImportError:
         pytest.skip("ompl not installed: no side-by-side rows")
     assert "ompl-rrt-star" in rows and "simple" in doc["rrt_star_speedup_over_ompl"]
+
+
+def test_canonical_order() -> None:
+    from sandreg.bench.paper import canonical_order
+
+    assert canonical_order([2, 0, 3, 1, 2]) == [0, 1, 2, 3, 0]
+    assert canonical_order([0, 3, 2, 1, 0]) == [0, 1, 2, 3, 0]
+    assert canonical_order([0, 1, 0]) == [0, 1, 0]
+    assert canonical_order([]) == []
+
+
+def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    from sandreg.bench.paper import SCHEMA, tasks, validate
+
+    out = tmp_path / "bp"
+    r = subprocess.run(
+        [sys.executable, "-m", "sandreg", "bench", "paper", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        [
+            "fig10_cost.png",
+            "fig11_time.png",
+            "fig12_sweep.png",
+            "fig9_paths.png",
+            "records.csv",
+            "records.json",
+            "summary.md",
+        ]
+    )
+    doc = json.loads((out / "records.json").read_text())
+    assert doc["schema"] == SCHEMA and validate(doc) == []
+    assert len(doc["records"]) == len(tasks(2, quick=True))
+    ok = [x for x in doc["records"] if x["scenario"] == "simple" and x["algorithm"] == "sreg"]
+    assert ok and all(x["success"] and x["cost_ratio"] < 1.05 for x in ok)
+    assert all(t > 0 for t in doc["network_load_s"])
+    csv_rows = (out / "records.csv").read_text().splitlines()
+    assert len(csv_rows) == len(doc["records"]) + 1
+    summary = (out / "summary.md").read_text()
+    assert "Table I" in summary and "*" in summary and "Fig. 12" in summary
+    for png in names:
+        if png.endswith(".png"):
+            assert (out / png).stat().st_size > 10_000
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folders
+
+
+def test_bench_paper_refuses_a_file_as_out(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    f = tmp_path / "file"
+    f.write_text("x")
+    r = subprocess.run(
+        [sys.executable, "-m", "sandreg", "bench", "paper", "--quick", "--out", str(f)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "not a folder" in r.stderr and "Traceback" not in r.stderr
+    assert f.read_text() == "x"

@@ -172,7 +172,7 @@ def test_scenarios_command() -> None:
     r = sandreg("scenarios")
     assert r.returncode == 0
     names = [line.split()[0] for line in r.stdout.splitlines()]
-    assert names == ["complex", "complex-24", "simple"]
+    assert names == ["complex", "complex-24", "paper-complex", "paper-complex-24", "simple"]
 
 
 def test_plan_default_is_sreg_end_to_end(tmp_path) -> None:

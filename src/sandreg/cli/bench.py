@@ -29,6 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sr.add_argument("--many-goals", type=int, default=50, help="goals of the memory case (0: skip)")
     sr.add_argument("--json", default="bench-sreg.json", metavar="OUT")
     sr.set_defaults(_action=_sreg)
+    pp = sub.add_parser(
+        "paper", help="the paper's experiments: Table I, Figs. 9-12, with the optimum"
+    )
+    pp.add_argument("--runs", type=positive_int, default=20, help="runs per algorithm (20)")
+    pp.add_argument("--out", default="bench-paper", metavar="DIR", help="output folder")
+    pp.add_argument("--quick", action="store_true", help="2 runs, sweep of 4 and 8 goals")
+    pp.add_argument(
+        "--workers", type=positive_int, default=None, help="processes (default: the CPUs)"
+    )
+    pp.set_defaults(_action=_paper)
 
 
 def _sreg(args: argparse.Namespace) -> int:
@@ -76,4 +86,21 @@ def _planners(args: argparse.Namespace) -> int:
     with atomic_open(args.json) as fh:
         json.dump(doc, fh, indent=1)
     print(f"wrote {args.json}")
+    return 0
+
+
+def _paper(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sandreg.bench.paper import run_paper, summary_markdown
+    from sandreg.errors import OutputError
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} exists and is not a folder")
+    if not out.resolve().parent.is_dir():
+        raise OutputError(f"--out {out}: folder {out.resolve().parent} does not exist")
+    doc = run_paper(out, runs=args.runs, quick=args.quick, workers=args.workers)
+    print(summary_markdown(doc))
+    print(f"wrote {out}/ (records.json, records.csv, summary.md, fig9-fig12 PNGs)")
     return 0

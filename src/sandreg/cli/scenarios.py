@@ -18,5 +18,5 @@ def run(args: argparse.Namespace) -> int:
     for name in list_scenarios():
         sc = load_scenario(name)
         h, w = sc.map.shape
-        print(f"{name:12s} {w}x{h}  {len(sc.goals):2d} goals  {sc.description}")
+        print(f"{name:17s} {w}x{h}  {len(sc.goals):2d} goals  {sc.description}")
     return 0

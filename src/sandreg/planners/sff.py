@@ -4,7 +4,9 @@ One tree per goal, all growing at once from a frontier of open nodes.  Each iter
 (one sample of the shared budget) takes a random open node and tries a new node at distance
 ``step_size`` in a random direction; it is accepted when the point and the edge are free and
 no existing node of any tree lies closer than ``min_spacing`` (the forest fills space rather
-than crowding).  A node that fails ``max_failures`` times is closed.  When a new node comes
+than crowding).  A node that fails ``max_failures`` times is closed; when every node is
+closed, the whole frontier is reopened, so the forest keeps growing (into space it had given
+up on) until the budget is spent, and the message says how often.  When a new node comes
 within ``connect_distance`` of a node of another tree and the segment between them is free,
 an edge between the two goals is recorded with its cost, keeping the cheapest per pair.
 
@@ -50,14 +52,23 @@ def _sff_grow(
     max_failures: int,
     scale: int,
 ) -> int:
-    """meta = [n_nodes, n_open]; returns samples used."""
+    """meta = [n_nodes, n_open, reopenings]; returns samples used.
+
+    When every node is closed the frontier is reopened (all nodes, failure counts reset), so
+    the forest keeps trying to grow until the budget is spent.
+    """
     h, w = occ.shape
     sp2 = spacing * spacing
     cn2 = connect * connect
     for it in range(rand.shape[0]):
         n, n_open = meta[0], meta[1]
         if n_open == 0:
-            return it
+            for j in range(n):
+                open_list[j] = j
+                fails[j] = 0
+            n_open = n
+            meta[1] = n
+            meta[2] += 1
         k = min(int(rand[it, 0] * n_open), n_open - 1)
         u = open_list[k]
         ang = rand[it, 1] * 2.0 * math.pi
@@ -115,7 +126,8 @@ class SpaceFillingForest:
     in Janos et al.), tour_method.
 
     The defaults were chosen on the bundled scenarios: with step 8 px, or a spacing of 0.9 x
-    step, the frontier dies out (every open node closed) long before 2000 samples.
+    step, the frontier died out (every open node closed) long before 2000 samples, which is
+    why it is now reopened when that happens.
     """
 
     name = "sff"
@@ -151,7 +163,7 @@ class SpaceFillingForest:
         fails = np.zeros(cap, dtype=np.int64)
         open_list = np.zeros(cap, dtype=np.int64)
         open_list[:m] = np.arange(m)
-        meta = np.array([m, m], dtype=np.int64)
+        meta = np.array([m, m, 0], dtype=np.int64)
         edge_cost = np.full((m, m), np.inf)
         edge_a = np.full((m, m), -1, dtype=np.int64)
         edge_b = np.full((m, m), -1, dtype=np.int64)
@@ -213,7 +225,11 @@ class SpaceFillingForest:
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
         direct = int(np.isfinite(edge_cost[np.triu_indices(m, 1)]).sum())
-        note = f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes"
+        note = (
+            f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes; stopped: "
+            f"budget of {self.max_samples} samples spent"
+            + (f" (the frontier died and was reopened {int(meta[2])} times)" if meta[2] else "")
+        )
         res = assemble_tour(
             self.name, goals, weights, tour.order, legs, timings, samples=int(used), note=note
         )
