@@ -250,6 +250,9 @@ def _write_folder(
 
         raise OutputError(f"cannot write {out}: folder {parent} does not exist")
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+    umask = os.umask(0)  # mkdtemp makes a 0700 folder; give the result the usual permissions
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
     try:
         (tmp / "records.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
         _write_csv(tmp / "records.csv", doc["records"])
