@@ -13,15 +13,20 @@ from sandreg.errors import OutputError
 
 
 def check_writable(path: str | os.PathLike[str]) -> Path:
-    """Return ``path`` as a Path after checking that its folder exists and is writable."""
-    p = Path(path)
+    """Return the file to write for ``path`` after checking that its folder exists and is
+    writable.  A symbolic link is written through (its target is returned); anything that
+    exists and is not a regular file (a device, a pipe, a folder) is refused."""
+    given = Path(path)
+    p = given.resolve() if given.is_symlink() else given
+    if p.exists() and not p.is_dir() and not p.is_file():
+        raise OutputError(f"cannot write {given}: it is not a regular file")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"cannot write {p}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise OutputError(f"cannot write {p}: folder {parent} is not writable")
     if p.is_dir():
-        raise OutputError(f"cannot write {p}: it is a folder")
+        raise OutputError(f"cannot write {given}: it is a folder")
     return p
 
 

@@ -47,7 +47,7 @@ def test_bench_planners_table_and_json(tmp_path) -> None:
 def test_canonical_order() -> None:
     from sandreg.bench.paper import canonical_order
 
-    assert canonical_order([2, 0, 3, 1, 2]) == [0, 1, 2, 3, 0]
+    assert canonical_order([2, 0, 3, 1, 2]) == [0, 2, 1, 3, 0]  # 0-3-1-2 read backwards
     assert canonical_order([0, 3, 2, 1, 0]) == [0, 1, 2, 3, 0]
     assert canonical_order([0, 1, 0]) == [0, 1, 0]
     assert canonical_order([]) == []

@@ -240,10 +240,24 @@ BAD_OPTIONS = [
     (["--set", "k"], "--set"),
     (["--set", "threshold=nan"], "threshold"),
     (["--set", "threshold=2"], "threshold"),
-    (["--planner", "oracle", "--k", "0.2"], "'k'"),
+    (["--planner", "oracle", "--k", "0.2"], "--k"),
     (["--weights", "/nonexistent/model.onnx"], "model.onnx"),
     (["--device", "cuda"], "cuda"),
     (["--runtime", "onnx", "--weights", "x.pt"], "onnx"),
+    (["--set", "predictor=x"], "predictor"),
+    (["--set", "refine=maybe"], "refine"),
+    (["--set", "max_samples=2.5"], "max_samples"),
+    (["--set", "max_samples=1e12"], "max_samples"),
+    (["--max-samples", "1000000000000"], "--max-samples"),
+    (["--set", "fallback_samples=0"], "fallback_samples"),
+    (["--set", "threshold=abc"], "threshold"),
+    (["--set", "weights=5"], "weights"),
+    (["--planner", "oracle", "--no-refine"], "--no-refine"),
+    (["--planner", "sff", "--set", "min_spacing=-1"], "min_spacing"),
+    (["--planner", "sff", "--set", "max_failures=0"], "max_failures"),
+    (["--image", "out.jpg"], "--image"),
+    (["--json", ""], "--json"),
+    (["--json", "/dev/full"], "/dev/full"),
 ]
 
 
@@ -256,3 +270,18 @@ def test_bad_planner_options_exit_2_with_one_line(tmp_path, extra, named) -> Non
     assert len(lines) <= 2 and "Traceback" not in r.stderr  # argparse adds a usage line
     assert named in lines[-1]
     assert not out.exists()
+
+
+def test_json_and_image_naming_one_file_is_refused(tmp_path) -> None:
+    out = tmp_path / "o.png"
+    r = sandreg("plan", "--scenario", "simple", "--json", str(out), "--image", str(out))
+    assert r.returncode == 2 and "same file" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_weights_that_are_not_a_checkpoint_get_one_line(tmp_path) -> None:
+    bad = tmp_path / "bad.pt"
+    bad.write_text("not a checkpoint")
+    r = sandreg("plan", "--scenario", "simple", "--weights", str(bad))
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "bad.pt" in lines[0]

@@ -64,3 +64,14 @@ def test_unreachable_goal_is_a_reported_failure(name) -> None:
     r = get_planner(name).plan(OccupancyMap(grid), goals, rng=np.random.default_rng(0))
     assert not r.success and r.message
     assert {(0, 2), (1, 2)} <= set(r.missing_pairs)
+
+
+def test_failed_legs_keep_their_records_and_complete_weights_stay_true() -> None:
+    """Euclidean RRT* has every weight (straight lines); a leg it did not find is reported
+    in the message and its record (cost inf) is kept, one record per leg of the order."""
+    sc = load_scenario("simple")
+    r = plan_tour(sc.map, sc.goals, "euclidean-rrt-star", max_samples=100, seed=0)
+    assert not r.success and r.complete_weights
+    assert len(r.leg_records) == len(r.order) - 1
+    assert any(not np.isfinite(x.cost) for x in r.leg_records)
+    assert "not found" in r.message

@@ -255,7 +255,7 @@ def _write_folder(
     os.chmod(tmp, 0o777 & ~umask)
     try:
         (tmp / "records.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
-        _write_csv(tmp / "records.csv", doc["records"])
+        _write_csv(tmp / "records.csv", doc["records"], doc["machine"])
         (tmp / "summary.md").write_text(summary_markdown(doc))
         _plots(tmp, doc, records, optima)
         if out.exists():
@@ -287,13 +287,14 @@ CSV_FIELDS = (
 )
 
 
-def _write_csv(path: Path, records: list[dict[str, Any]]) -> None:
+def _write_csv(path: Path, records: list[dict[str, Any]], machine: dict[str, Any]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow([*CSV_FIELDS, "timings", "options", "sandreg"])
+    w.writerow([*CSV_FIELDS, "timings", "options", "sandreg", "machine"])
+    where = json.dumps(machine, sort_keys=True)
     for r in records:
         row = [r[f] if f != "order" else " ".join(map(str, r["order"])) for f in CSV_FIELDS]
-        w.writerow([*row, json.dumps(r["timings"]), json.dumps(r["options"]), __version__])
+        w.writerow([*row, json.dumps(r["timings"]), json.dumps(r["options"]), __version__, where])
     path.write_text(buf.getvalue())
 
 

@@ -6,7 +6,8 @@ import argparse
 import json
 import sys
 
-from sandreg.cli.types import positive_int
+from sandreg.cli.types import bounded, positive_int
+from sandreg.errors import OptionError
 
 HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
 
@@ -26,7 +27,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sr.add_argument("--scenarios", default="simple,complex,complex-24")
     sr.add_argument("--seeds", type=positive_int, default=20)
     sr.add_argument("--no-processes", action="store_true", help="skip the whole-process timings")
-    sr.add_argument("--many-goals", type=int, default=50, help="goals of the memory case (0: skip)")
+    sr.add_argument(
+        "--many-goals",
+        type=bounded(int, "0 or an integer from 2 to 200", low=0, high=200),
+        default=50,
+        help="goals of the memory case (0: skip)",
+    )
     sr.add_argument("--json", default="bench-sreg.json", metavar="OUT")
     sr.set_defaults(_action=_sreg)
     pp = sub.add_parser(
@@ -48,6 +54,10 @@ def _sreg(args: argparse.Namespace) -> int:
 
     check_writable(args.json)
     names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not names:
+        raise OptionError("--scenarios: give at least one scenario")
+    if args.many_goals == 1:
+        raise OptionError("--many-goals: 0 (skip) or at least 2")
     for name in names:
         load_scenario(name)  # an unknown name: one line, exit 2, before any work
     doc = bench_sreg(

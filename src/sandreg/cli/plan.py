@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import itertools
 import json
 import logging
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
-from sandreg._atomic import atomic_open, check_writable
-from sandreg.cli.types import nonneg_float, nonneg_int, positive_float, positive_int, unit_float
-from sandreg.errors import GoalError
+from sandreg._atomic import atomic_path, check_writable
+from sandreg.cli.types import bounded, nonneg_float, nonneg_int, positive_float, unit_float
+from sandreg.errors import GoalError, OptionError, OutputError
 from sandreg.goals import load_goals, parse_goals
 from sandreg.maps.io import load_map
 from sandreg.planners import TourResult, list_planners, plan_tour
@@ -68,7 +71,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--runtime", choices=("auto", "onnx", "torch"), help="sreg: what runs the network"
     )
     opts.add_argument(
-        "--max-samples", type=positive_int, metavar="N", help="samples per query (2000)"
+        "--max-samples",
+        type=bounded(int, "an integer from 1 to 5,000,000", low=1, high=5_000_000),
+        metavar="N",
+        help="samples per query (2000)",
     )
     opts.add_argument(
         "--step-size", type=positive_float, metavar="PX", help="RRT/SFF step length in pixels"
@@ -114,9 +120,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # Check outputs first so that a bad path fails before any work and nothing is written.
-    for out in (args.json, args.image):
-        if out:
-            check_writable(out)
+    check_outputs(args)
     if args.scenario:
         sc = load_scenario(args.scenario)
         occupancy, goals = sc.map, sc.goals
@@ -145,26 +149,63 @@ def run(args: argparse.Namespace) -> int:
     result = plan_tour(occupancy, goals, planner=args.planner, seed=args.seed, **options)
     report(result)
 
-    if args.json:
-        with atomic_open(args.json) as fh:
-            json.dump(result.to_dict(), fh, indent=1, allow_nan=False)
-            fh.write("\n")
-    if args.image:
-        from sandreg.plotting import save_tour_image
-
-        save_tour_image(occupancy, result, args.image)
+    write_outputs(args, occupancy, result)
     return 0 if result.success else 1
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work: empty paths, one file given twice, a picture that is not
+    .png, an output that is an input, and what :func:`check_writable` refuses."""
+    outs = {"--json": args.json, "--image": args.image}
+    for flag, out in outs.items():
+        if out is not None and not str(out).strip():
+            raise OutputError(f"{flag}: empty path")
+    if args.image is not None and not str(args.image).lower().endswith(".png"):
+        raise OutputError(f"--image {args.image}: pictures are written as PNG; name it .png")
+    given = [Path(o).resolve() for o in outs.values() if o]
+    if len(given) != len(set(given)):
+        raise OutputError(f"--json and --image name the same file: {args.json}")
+    inputs = [Path(x).resolve() for x in (args.map, args.goals_file) if x]
+    for flag, out in outs.items():
+        if out and Path(out).resolve() in inputs:
+            raise OutputError(f"{flag} {out} is an input of this command; refusing to overwrite it")
+        if out:
+            check_writable(out)
+
+
+def write_outputs(args: argparse.Namespace, occupancy: Any, result: TourResult) -> None:
+    """Write the JSON and the picture together: both, or neither (on any error)."""
+    with contextlib.ExitStack() as stack:
+        if args.json:
+            tmp = stack.enter_context(atomic_path(args.json, suffix=".json"))
+            with open(tmp, "w") as fh:
+                json.dump(result.to_dict(), fh, indent=1, allow_nan=False)
+                fh.write("\n")
+        if args.image:
+            from sandreg.plotting import save_tour_image
+
+            save_tour_image(occupancy, result, stack.enter_context(atomic_path(args.image)))
+
+
 def planner_options_from(args: argparse.Namespace) -> dict[str, Any]:
-    """The planner options the user gave (named flags, then ``--set``)."""
+    """The planner options the user gave (named flags, then ``--set``); a named flag the
+    chosen planner does not take is refused by its flag's name."""
+    from sandreg.planners.base import PLANNERS, planner_options
+
+    known = planner_options(PLANNERS.get(args.planner))
     options: dict[str, Any] = {"tour_method": args.tour}
-    for flag, option in NAMED_OPTIONS.items():
-        value = getattr(args, flag)
-        if value is not None:
-            options[option] = value
-    if args.no_refine:
-        options["refine"] = False
+    given = {flag: getattr(args, flag) for flag in NAMED_OPTIONS}
+    given["no_refine"] = False if args.no_refine else None
+    for flag, value in given.items():
+        if value is None:
+            continue
+        option = NAMED_OPTIONS.get(flag, "refine")
+        if option not in known:
+            raise OptionError(
+                f"--{flag.replace('_', '-')}: planner {args.planner!r} does not take it "
+                f"(its options: {', '.join(known)})"
+            )
+        options[option] = value
     for key, value in args.set:
         options[key] = value
     return options
@@ -182,13 +223,16 @@ def report(result: TourResult) -> None:
             print(f"raw      {raw:.3f} px (before refinement)")
     else:
         print(f"planner  {name}: FAILED: {result.message}")
-    if result.missing_pairs:
+    if not result.complete_weights:
         m = len(result.goals)
-        n = len(result.missing_pairs)
+        unweighted = [
+            (a, b)
+            for a, b in itertools.combinations(range(m), 2)
+            if not math.isfinite(result.weights[a, b])
+        ]
         print(
-            f"warning: {n} of {m * (m - 1) // 2} goal pairs were never connected; "
-            "the tour was solved without them: "
-            + ", ".join(f"{a}-{b}" for a, b in result.missing_pairs),
+            f"warning: {len(unweighted)} of {m * (m - 1) // 2} goal pairs were never connected; "
+            "the tour was solved without them: " + ", ".join(f"{a}-{b}" for a, b in unweighted),
             file=sys.stderr,
         )
     fallbacks = result.fallback_legs

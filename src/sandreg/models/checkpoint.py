@@ -6,6 +6,7 @@ The shipped weights live in ``sandreg/models/weights/`` and load by default.
 from __future__ import annotations
 
 import os
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -44,9 +45,14 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not p.is_file():
         raise CheckpointError(f"weights file not found: {p}")
     try:
-        doc = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many kinds on corrupt files
-        raise CheckpointError(f"cannot read weights {p}: {exc}") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch warns about what it then refuses
+            doc = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds on corrupt files, with long texts
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
+        raise CheckpointError(
+            f"cannot read weights {p}: not a readable PyTorch checkpoint ({first})"
+        ) from None
     if not isinstance(doc, dict) or doc.get("model_name") != SRegNet.model_name:
         raise CheckpointError(f"{p} is not a sandreg S&Reg checkpoint")
     return doc

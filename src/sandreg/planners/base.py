@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import itertools
+import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -173,7 +174,7 @@ def get_planner(name: str, **options: Any) -> MultiGoalPlanner:
         OptionError: an option the planner does not take, or a bad value for one.
     """
     factory = PLANNERS.get(name)
-    check_options(factory, options, what=f"planner {name!r}")
+    options = check_options(factory, options, what=f"planner {name!r}")
     try:
         return factory(**options)
     except (TypeError, ValueError) as exc:
@@ -190,13 +191,47 @@ def planner_options(factory: Callable[..., Any]) -> dict[str, Any]:
     }
 
 
-def check_options(factory: Callable[..., Any], options: dict[str, Any], *, what: str) -> None:
+def check_options(
+    factory: Callable[..., Any], options: dict[str, Any], *, what: str
+) -> dict[str, Any]:
+    """``options`` checked against the factory's signature: every name must exist, and every
+    value must have the annotated kind (bool, int, float, or text; a whole float such as
+    2000.0 is taken as an int).  Returns the options with such ints converted."""
     known = planner_options(factory)
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise OptionError(
             f"{what} has no option {unknown[0]!r}; its options are: {', '.join(known)}"
         )
+    annotations = {k: str(p.annotation) for k, p in inspect.signature(factory).parameters.items()}
+    return {k: _check_kind(what, k, v, annotations.get(k, "")) for k, v in options.items()}
+
+
+def _check_kind(what: str, name: str, value: Any, annotation: str) -> Any:
+    kinds = {part.strip() for part in annotation.replace("'", "").split("|")}
+    if value is None:
+        if "None" in kinds:
+            return value
+        raise OptionError(f"{what}: option {name!r} cannot be none")
+    if "bool" in kinds:
+        if isinstance(value, bool):
+            return value
+        raise OptionError(f"{what}: option {name!r} must be true or false, got {value!r}")
+    if "int" in kinds:
+        if isinstance(value, float) and value.is_integer() and not isinstance(value, bool):
+            value = int(value)
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise OptionError(f"{what}: option {name!r} must be an integer, got {value!r}")
+    if "float" in kinds:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return value
+        raise OptionError(f"{what}: option {name!r} must be a number, got {value!r}")
+    if kinds & {"str", "os.PathLike[str]"}:
+        if isinstance(value, (str, os.PathLike)):
+            return value
+        raise OptionError(f"{what}: option {name!r} must be text, got {value!r}")
+    return value
 
 
 def stitch(legs: list[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -292,6 +327,8 @@ def assemble_tour(
             absent.append((min(a, b), max(a, b)))
             if records and (a, b) in records:  # a leg that was tried and failed
                 recs.append(records[(a, b)])
+            elif records and (b, a) in records:
+                recs.append(records[(b, a)].reversed())
             continue
         leg_list.append(leg)
         c = path_length(leg)
@@ -315,7 +352,7 @@ def assemble_tour(
             samples=samples,
             leg_records=recs,
         )
-        return res.replace(variant=variant)
+        return res.replace(variant=variant, complete_weights=not missing)
     path = stitch(leg_list)
     return TourResult(
         planner=name,

@@ -74,10 +74,10 @@ class AllPairsRRTStar(_RRTStarBaseline):
         for i, j in itertools.combinations(range(m), 2):
             r = self.rrt.plan(occupancy, goals[i], goals[j], rng=rng, budget=self.budget)
             samples += r.samples
+            records[(i, j)] = self._record(i, j, r)  # kept for failed pairs too (cost inf)
             if r.success:
                 weights[i, j] = weights[j, i] = r.cost
                 legs[(i, j)] = r.path
-                records[(i, j)] = self._record(i, j, r)
         t1 = time.perf_counter()
         tour = solve_tour(weights, self.tour_method)
         t2 = time.perf_counter()
@@ -107,9 +107,9 @@ class EuclideanRRTStar(_RRTStarBaseline):
         for a, b in itertools.pairwise(tour.order):
             r = self.rrt.plan(occupancy, goals[a], goals[b], rng=rng, budget=self.budget)
             samples += r.samples
+            records[(a, b)] = self._record(a, b, r)  # kept for failed legs too (cost inf)
             if r.success:
                 legs[(a, b)] = r.path
-                records[(a, b)] = self._record(a, b, r)
         t3 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": t3 - t2}
         return assemble_tour(

@@ -35,6 +35,10 @@ from sandreg.registry import Registry
 _N, _GOAL_PARENT, _FIRST_IT, _REWIRES, _DONE = range(5)
 
 
+MAX_SAMPLES = 5_000_000
+"""The largest budget of one query (its tree takes about 100 bytes a sample)."""
+
+
 @dataclass(frozen=True)
 class Budget:
     """Stop after ``max_samples`` samples or ``time_limit_s`` seconds, whichever is first."""
@@ -43,8 +47,11 @@ class Budget:
     time_limit_s: float | None = None
 
     def __post_init__(self) -> None:
-        if self.max_samples < 1:
-            raise ValueError(f"max_samples must be >= 1, got {self.max_samples}")
+        if not 1 <= self.max_samples <= MAX_SAMPLES:
+            raise ValueError(
+                f"max_samples must be in [1, {MAX_SAMPLES:,}] (the tree is held in memory), "
+                f"got {self.max_samples}"
+            )
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise ValueError(f"time_limit_s must be > 0, got {self.time_limit_s}")
 

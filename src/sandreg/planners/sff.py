@@ -28,8 +28,9 @@ from numpy.typing import NDArray
 from sandreg.geometry.segments import FIXED_SCALE
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import TourResult, assemble_tour, register_planner, stitch
-from sandreg.planners.rrt import _free
+from sandreg.planners.rrt import MAX_SAMPLES, _free
 from sandreg.tsp import solve_tour
+from sandreg.tsp.solvers import TOUR_METHODS
 
 
 @njit(cache=True)
@@ -141,6 +142,18 @@ class SpaceFillingForest:
         max_failures: int = 3,
         tour_method: str = "lkh",
     ) -> None:
+        if not 1 <= max_samples <= MAX_SAMPLES:
+            raise ValueError(f"max_samples must be in [1, {MAX_SAMPLES:,}], got {max_samples}")
+        for name, v in (
+            ("step_size", step_size),
+            ("min_spacing", min_spacing),
+            ("connect_distance", connect_distance),
+        ):
+            if v is not None and not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"{name} must be a positive number, got {v}")
+        if max_failures < 1:
+            raise ValueError(f"max_failures must be >= 1, got {max_failures}")
+        TOUR_METHODS.get(tour_method)
         self.max_samples = int(max_samples)
         self.step = float(step_size)
         self.spacing = float(min_spacing if min_spacing is not None else 0.5 * step_size)

@@ -34,6 +34,7 @@ import dataclasses
 import itertools
 import math
 import os
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -122,6 +123,8 @@ class SRegPlanner:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
+        if fallback_samples < 1:
+            raise ValueError(f"fallback_samples must be >= 1, got {fallback_samples}")
         TOUR_METHODS.get(tour_method)
         self.budget = Budget(int(max_samples))
         self.fallback_budget = Budget(int(fallback_samples))
@@ -137,27 +140,32 @@ class SRegPlanner:
         self.batch_size, self.threads = batch_size, threads
         if predictor is None:
             resolve_runtime(runtime, device, weights)  # a bad choice fails now, not later
+        elif not isinstance(predictor, PairPredictor):
+            raise ValueError(f"predictor must be a PairPredictor, got {type(predictor).__name__}")
         self.predictor = predictor
+        self._lock = threading.Lock()
 
     @property
     def variant(self) -> str:
         return "refined" if self.refine else "raw"
 
     def load(self) -> float:
-        """Load the network now (once); returns the seconds it took (0 when loaded)."""
-        if self.predictor is not None:
-            return 0.0
-        from sandreg.models.runtime import load_predictor
+        """Load the network now (once, also when called from several threads); returns the
+        seconds it took (0 when it was loaded already)."""
+        with self._lock:
+            if self.predictor is not None:
+                return 0.0
+            from sandreg.models.runtime import load_predictor
 
-        t0 = time.perf_counter()
-        self.predictor = load_predictor(
-            self.weights,
-            device=self.device,
-            runtime=self.runtime,
-            batch_size=self.batch_size,
-            threads=self.threads,
-        )
-        return time.perf_counter() - t0
+            t0 = time.perf_counter()
+            self.predictor = load_predictor(
+                self.weights,
+                device=self.device,
+                runtime=self.runtime,
+                batch_size=self.batch_size,
+                threads=self.threads,
+            )
+            return time.perf_counter() - t0
 
     # ------------------------------------------------------------------------------------
     def plan(
@@ -179,6 +187,8 @@ class SRegPlanner:
             weights[i, j] = weights[j, i] = d
         predicted = weights.copy()
         tour = solve_tour(weights, self.tour_method)
+        solved_on = predicted  # the matrix the kept tour was solved on (reported)
+        tour_s = time.perf_counter() - t_tour
         t_paths = time.perf_counter()
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
         records: dict[tuple[int, int], LegRecord] = {}
@@ -207,32 +217,36 @@ class SRegPlanner:
                     refine_s += time.perf_counter() - t0
                     records[(a, b)] = dataclasses.replace(leg.record, cost=path_length(path))
                 legs[(a, b)] = path
-                weights[a, b] = weights[b, a] = records[(a, b)].cost
+                measured[a, b] = measured[b, a] = records[(a, b)].cost
 
-        def measured(order: list[int]) -> float:
-            return sum(weights[a, b] for a, b in itertools.pairwise(order))
+        def cost(order: list[int]) -> float:
+            return float(sum(measured[a, b] for a, b in itertools.pairwise(order)))
 
+        measured = predicted.copy()  # predictions, replaced by measured costs as legs are made
         plan_legs(tour.order)
         if self.refine:
             # tour repair: the tour's legs now carry measured costs; re-solve, plan the legs
             # a new tour needs, keep the cheapest fully planned tour
             for _ in range(self.repair_rounds):
-                candidate = solve_tour(weights, self.tour_method)
+                t0 = time.perf_counter()
+                matrix = measured.copy()
+                candidate = solve_tour(matrix, self.tour_method)
+                tour_s += time.perf_counter() - t0
                 fresh = any(
                     (a, b) not in records and (b, a) not in records
                     for a, b in itertools.pairwise(candidate.order)
                 )
                 plan_legs(candidate.order)
-                if measured(candidate.order) < measured(tour.order) - 1e-9:
-                    tour = candidate
+                if cost(candidate.order) < cost(tour.order) - 1e-9:
+                    tour, solved_on = candidate, matrix
                 if not fresh:
                     break
         t_end = time.perf_counter()
         timings = {
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
-            "tour": t_paths - t_tour,
-            "paths": t_end - t_paths - refine_s,
+            "tour": tour_s,
+            "paths": t_end - t_paths - refine_s - (tour_s - (t_paths - t_tour)),
             "refine": refine_s,
         }
         timings["total"] = sum(timings.values())
@@ -247,7 +261,7 @@ class SRegPlanner:
         res = assemble_tour(
             self.name,
             goals,
-            weights,
+            solved_on,
             tour.order,
             legs,
             timings,
