@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -256,8 +257,6 @@ BAD_OPTIONS = [
     (["--planner", "sff", "--set", "min_spacing=-1"], "min_spacing"),
     (["--planner", "sff", "--set", "max_failures=0"], "max_failures"),
     (["--image", "out.jpg"], "--image"),
-    (["--json", ""], "--json"),
-    (["--json", "/dev/full"], "/dev/full"),
 ]
 
 
@@ -285,3 +284,12 @@ def test_weights_that_are_not_a_checkpoint_get_one_line(tmp_path) -> None:
     r = sandreg("plan", "--scenario", "simple", "--weights", str(bad))
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert r.returncode == 2 and len(lines) == 1 and "bad.pt" in lines[0]
+
+
+@pytest.mark.parametrize(("out", "named"), [("", "--json"), ("/dev/full", "/dev/full")])
+def test_empty_or_device_json_paths_are_refused(out, named) -> None:
+    before = Path("/dev/full").stat().st_mode if Path("/dev/full").exists() else None
+    r = sandreg("plan", "--scenario", "simple", "--json", out)
+    assert r.returncode == 2 and named in r.stderr and "Traceback" not in r.stderr
+    if before is not None:
+        assert Path("/dev/full").stat().st_mode == before  # still the device, not a file
