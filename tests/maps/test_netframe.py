@@ -23,7 +23,7 @@ def test_enlarging_is_nearest_and_pads_with_obstacles() -> None:
     assert frame.content_shape == (256, 128)
 
 
-@pytest.mark.parametrize("shape", [(1024, 1024), (400, 600), (777, 301)])
+@pytest.mark.parametrize("shape", [(1024, 1024), (400, 600), (777, 301), (301, 700)])
 def test_shrinking_keeps_every_thin_wall(shape, rng) -> None:
     h, w = shape
     occ = np.zeros(shape, bool)
@@ -38,7 +38,10 @@ def test_shrinking_keeps_every_thin_wall(shape, rng) -> None:
             occ[a : b + 1, c] = True
     frame = NetworkFrame.fit(shape, 256)
     net = frame.occupancy_to_net(occ)
-    # every occupied map pixel lies under an occupied network pixel
+    # every occupied map pixel lies under an occupied network pixel (the last row too)
+    occ[-1, :] = True
+    occ[:, -1] = True
+    net = frame.occupancy_to_net(occ)
     rr, cc = np.nonzero(occ)
     for dy, dx in ((0.01, 0.01), (0.99, 0.99), (0.5, 0.5)):
         nr = np.minimum(((rr + dy) * frame.scale).astype(int), 255)

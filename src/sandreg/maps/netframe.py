@@ -25,6 +25,7 @@ sampling at map pixel centres.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,8 +55,15 @@ class NetworkFrame:
         if h < 1 or w < 1 or size < 1:
             raise ValueError(f"cannot fit a map of shape {map_shape} into size {size}")
         scale = size / max(h, w)
-        ch, cw = min(size, max(1, round(h * scale))), min(size, max(1, round(w * scale)))
-        return cls((h, w), int(size), scale, (ch, cw))
+
+        def side(n: int) -> int:
+            # enlarging: rounded (as CEMP's import always did); shrinking: every map row and
+            # column must fall under some network pixel, so round up
+            v = n * scale
+            k = round(v) if scale >= 1.0 else math.ceil(v - 1e-9)
+            return min(size, max(1, k))
+
+        return cls((h, w), int(size), scale, (side(h), side(w)))
 
     @property
     def identity(self) -> bool:
