@@ -293,3 +293,31 @@ def test_empty_or_device_json_paths_are_refused(out, named) -> None:
     assert r.returncode == 2 and named in r.stderr and "Traceback" not in r.stderr
     if before is not None:
         assert Path("/dev/full").stat().st_mode == before  # still the device, not a file
+
+
+def test_world_goals_with_negative_coordinates_on_a_ros_map(tmp_path) -> None:
+    """Most ROS maps have a negative origin, so world goals are often negative."""
+    from sandreg.maps import OccupancyMap, save_ros_yaml
+    from sandreg.maps.occupancy import WorldFrame
+
+    grid = np.zeros((80, 120), bool)
+    grid[20:60, 55:60] = True
+    frame = WorldFrame(0.05, (-2.0, -1.5, 0.0), 80)
+    save_ros_yaml(OccupancyMap(grid, frame=frame), tmp_path / "m.yaml")
+    r = sandreg(
+        "plan",
+        "--map",
+        str(tmp_path / "m.yaml"),
+        "--goals",
+        "-1.5,-1.0;1.5,-1.0;-0.5,1.5",
+        "--goals-frame",
+        "world",
+        "--robot-radius-m",
+        "0.1",
+        "--json",
+        str(tmp_path / "o.json"),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["success"] and doc["planner"] == "sreg"
+    np.testing.assert_allclose(doc["goals"][0], [10.0, 70.0])  # (-1.5, -1.0) m -> pixels

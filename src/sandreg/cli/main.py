@@ -48,9 +48,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# options whose value may start with "-" (negative coordinates), which argparse would
+# otherwise take for an option: "--goals -1,2" is passed on as "--goals=-1,2"
+_VALUE_OPTIONS = ("--goals",)
+
+
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    it = iter(argv)
+    for token in it:
+        if token in _VALUE_OPTIONS:
+            value = next(it, None)
+            if (
+                value is not None
+                and value[:1] == "-"
+                and (value[1:2].isdigit() or value[1:2] == ".")
+            ):
+                out.append(f"{token}={value}")
+                continue
+            out.append(token)
+            if value is not None:
+                out.append(value)
+            continue
+        out.append(token)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(levelname)s %(name)s: %(message)s",
