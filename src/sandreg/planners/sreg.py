@@ -188,8 +188,8 @@ class SRegPlanner:
         predicted = weights.copy()
         tour = solve_tour(weights, self.tour_method)
         solved_on = predicted  # the matrix the kept tour was solved on (reported)
-        tour_s = time.perf_counter() - t_tour
         t_paths = time.perf_counter()
+        tour_s, repair_s = t_paths - t_tour, 0.0
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
         records: dict[tuple[int, int], LegRecord] = {}
         regions: dict[tuple[int, int], NDArray[np.bool_]] = {}
@@ -231,7 +231,7 @@ class SRegPlanner:
                 t0 = time.perf_counter()
                 matrix = measured.copy()
                 candidate = solve_tour(matrix, self.tour_method)
-                tour_s += time.perf_counter() - t0
+                repair_s += time.perf_counter() - t0
                 fresh = any(
                     (a, b) not in records and (b, a) not in records
                     for a, b in itertools.pairwise(candidate.order)
@@ -245,14 +245,14 @@ class SRegPlanner:
         timings = {
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
-            "tour": tour_s,
-            "paths": t_end - t_paths - refine_s - (tour_s - (t_paths - t_tour)),
+            "tour": tour_s + repair_s,
+            "paths": t_end - t_paths - refine_s - repair_s,
             "refine": refine_s,
         }
         timings["total"] = sum(timings.values())
         if load_s:
             timings["load"] = load_s
-        fallbacks = [r for r in res_records(records, tour.order) if r.fallback]
+        fallbacks = [r for r in _tour_records(records, tour.order) if r.fallback]
         note = ""
         if fallbacks:
             note = f"{len(fallbacks)} of {m} legs needed a fallback: " + ", ".join(
@@ -367,7 +367,7 @@ class SRegPlanner:
         return hybrid_sampler(occupancy, goal, mask, k=self.k, goal_bias=self.goal_bias)
 
 
-def res_records(records: dict[tuple[int, int], LegRecord], order: list[int]) -> list[LegRecord]:
+def _tour_records(records: dict[tuple[int, int], LegRecord], order: list[int]) -> list[LegRecord]:
     """The records of the legs of ``order``."""
     out = []
     for a, b in itertools.pairwise(order):
