@@ -26,6 +26,16 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(plt: Any, fig: Any, path: str | os.PathLike[str], *, dpi: int) -> None:
+    """Lay out, write the PNG atomically, and close the figure (also on an error)."""
+    try:
+        fig.tight_layout()
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+
+
 def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
     """Obstacles black, free white, in the pixel frame (origin top-left, y down)."""
     h, w = occupancy.shape
@@ -122,11 +132,10 @@ def save_tour_image(
             if result.fallback_legs:
                 title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
         ax.set_title(title, fontsize=8)
-        fig.tight_layout()
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-    finally:
+    except BaseException:
         plt.close(fig)
+        raise
+    _save(plt, fig, path, dpi=dpi)
 
 
 def save_sample_grid(
@@ -162,10 +171,7 @@ def save_sample_grid(
             rgba[..., 0] = 0.6
             rgba[..., 3] = np.clip(predictions[k], 0, 1) * 0.8
             axs[b * rows_per + 2, c].imshow(rgba, interpolation="nearest")
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=dpi)
 
 
 def save_histogram(
@@ -182,10 +188,7 @@ def save_histogram(
     ax.set_title(title, fontsize=9)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("samples")
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=110)
 
 
 def save_length_scatter(
@@ -216,10 +219,7 @@ def save_length_scatter(
     ax.set_xlabel("exact length (px)")
     ax.set_ylabel("estimated length (px)")
     ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=120)
 
 
 def save_bench_boxes(
@@ -251,10 +251,7 @@ def save_bench_boxes(
             ax.legend(fontsize=7)
         ax.set_title(s, fontsize=9)
         ax.set_ylabel(ylabel)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=110)
 
 
 def save_bench_sweep(path: str | os.PathLike[str], series: dict[str, list[dict[str, Any]]]) -> None:
@@ -285,10 +282,7 @@ def save_bench_sweep(path: str | os.PathLike[str], series: dict[str, list[dict[s
     for ax in (ac, at):
         ax.set_xlabel("goals")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=110)
 
 
 def save_bench_paths(
@@ -314,7 +308,4 @@ def save_bench_paths(
                 title = f"{name}\n{scenario}: failed"
             ax.scatter(goals[:, 0], goals[:, 1], s=12, c="tab:red", zorder=5)
             ax.set_title(title, fontsize=7)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    _save(plt, fig, path, dpi=100)
