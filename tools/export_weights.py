@@ -1,6 +1,6 @@
 """Strip a training checkpoint to the shipped fp16 weights.
 
-    python tools/export_weights.py runs/compact/best.pt src/sandreg/models/weights/sreg-compact.pt
+python tools/export_weights.py runs/compact/best.pt src/sandreg/models/weights/sreg-compact.pt
 """
 
 from __future__ import annotations

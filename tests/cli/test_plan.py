@@ -321,3 +321,21 @@ def test_world_goals_with_negative_coordinates_on_a_ros_map(tmp_path) -> None:
     doc = json.loads((tmp_path / "o.json").read_text())
     assert doc["success"] and doc["planner"] == "sreg"
     np.testing.assert_allclose(doc["goals"][0], [10.0, 70.0])  # (-1.5, -1.0) m -> pixels
+
+
+def test_every_readme_plan_command_runs_as_written(tmp_path) -> None:
+    """The README's `sandreg plan` lines, run from a folder holding the examples."""
+    import shlex
+
+    repo = Path(__file__).resolve().parents[2]
+    (tmp_path / "examples").symlink_to(repo / "examples")
+    lines = [
+        line.split("#")[0].strip()
+        for line in (repo / "README.md").read_text().splitlines()
+        if line.startswith("sandreg plan ")
+    ]
+    assert len(lines) >= 8
+    for line in lines:
+        r = sandreg(*shlex.split(line)[1:], cwd=tmp_path)
+        assert r.returncode == 0, (line, r.stderr[-500:])
+        assert "Traceback" not in r.stderr
