@@ -339,3 +339,62 @@ def test_every_readme_plan_command_runs_as_written(tmp_path) -> None:
         r = sandreg(*shlex.split(line)[1:], cwd=tmp_path)
         assert r.returncode == 0, (line, r.stderr[-500:])
         assert "Traceback" not in r.stderr
+
+
+def test_goal_messages_name_unknown_space_and_the_inflation_in_world_units() -> None:
+    repo = Path(__file__).resolve().parents[2]
+    office = str(repo / "examples" / "office.yaml")
+    cases = [
+        ("-9.8,0;5,0", [], "is in unknown space"),  # the grey band around the building
+        (
+            "-8.8,0;5,0",
+            ["--robot-radius-m", "0.2"],
+            "inside the inflated obstacles (robot radius 0.2 m)",
+        ),
+    ]
+    for goals, extra, message in cases:
+        r = sandreg("plan", "--map", office, "--goals", goals, "--goals-frame", "world", *extra)
+        assert r.returncode == 2 and message in r.stderr, r.stderr
+        assert "goal 0 at world (" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".map", ".npy"])
+def test_threshold_is_refused_where_it_does_not_apply(tmp_path, suffix) -> None:
+    from sandreg.maps import OccupancyMap, save_ros_yaml
+
+    grid = np.zeros((20, 20), bool)
+    path = tmp_path / f"m{suffix}"
+    if suffix == ".yaml":
+        save_ros_yaml(OccupancyMap(grid), path)
+    elif suffix == ".map":
+        path.write_text("type octile\nheight 20\nwidth 20\nmap\n" + ("." * 20 + "\n") * 20)
+    else:
+        np.save(path, grid)
+    r = sandreg("plan", "--map", str(path), "--threshold", "100", "--goals", "1.5,1.5;15.5,15.5")
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "--threshold" in lines[0], r.stderr
+
+
+def test_threshold_applies_to_images(tmp_path) -> None:
+    from PIL import Image
+
+    grey = np.full((20, 20), 255, np.uint8)
+    grey[:, 10] = 100  # a dark-grey wall: occupied below 128, free below 90
+    Image.fromarray(grey).save(tmp_path / "m.png")
+    args = ("plan", "--map", str(tmp_path / "m.png"), "--goals", "2.5,2.5;17.5,2.5")
+    a = sandreg(*args, "--planner", "oracle", "--json", str(tmp_path / "a.json"))
+    b = sandreg(
+        *args, "--planner", "oracle", "--threshold", "90", "--json", str(tmp_path / "b.json")
+    )
+    assert a.returncode == 2 and "unreachable" in a.stderr
+    assert b.returncode == 0, b.stderr
+
+
+def test_a_bare_pgm_with_unknown_grey_warns_and_unknown_decides(tmp_path) -> None:
+    repo = Path(__file__).resolve().parents[2]
+    pgm = str(repo / "examples" / "office.pgm")
+    goals = ("--goals", "10.5,10.5;10.5,200.5", "--planner", "oracle")  # both in the grey band
+    r = sandreg("plan", "--map", pgm, *goals)
+    assert r.returncode == 0 and "unknown grey (205)" in r.stderr
+    r = sandreg("plan", "--map", pgm, "--unknown", "occupied", *goals)
+    assert r.returncode == 2 and "unknown space" in r.stderr and "205" not in r.stderr

@@ -86,12 +86,12 @@ def test_ros_yaml_thresholds_negate_and_unknown(tmp_path) -> None:
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
     # p = (255 - v) / 255: 1.0 occ, 0.61 unknown, 0.50 unknown, 0.22 unknown, 0.004 free
     assert load_map(tmp_path / "m.yaml").occupied.tolist() == [[True, True, True, True, False]]
-    assert load_map(tmp_path / "m.yaml", unknown_occupied=False).occupied.tolist() == [
+    assert load_map(tmp_path / "m.yaml", unknown="free").occupied.tolist() == [
         [True, False, False, False, False]
     ]
     meta["negate"] = 1  # p = v / 255
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
-    assert load_map(tmp_path / "m.yaml", unknown_occupied=False).occupied.tolist() == [
+    assert load_map(tmp_path / "m.yaml", unknown="free").occupied.tolist() == [
         [False, False, False, True, True]
     ]
 

@@ -8,15 +8,19 @@ import itertools
 import json
 import logging
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sandreg._atomic import atomic_path, check_writable
 from sandreg.cli.types import bounded, nonneg_float, nonneg_int, positive_float, unit_float
 from sandreg.errors import GoalError, OptionError, OutputError
-from sandreg.goals import load_goals, parse_goals
+from sandreg.goals import load_goals, parse_goals, validate_goals
 from sandreg.maps.io import load_map
+from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners import TourResult, list_planners, plan_tour
 from sandreg.scenarios import list_scenarios, load_scenario
 from sandreg.tsp import list_tour_methods
@@ -110,9 +114,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--threshold",
-        type=int,
+        type=bounded(int, "an integer from 1 to 255", low=1, high=255),
         default=None,
         help="image maps: grey level below which a pixel is occupied (default 128)",
+    )
+    p.add_argument(
+        "--unknown",
+        choices=("occupied", "free"),
+        default=None,
+        help="ROS YAML maps and .pgm images: what unknown cells are (default: occupied for "
+        "YAML; a .pgm with map_server's unknown grey gets a warning)",
     )
     p.add_argument("--json", metavar="OUT", help="write the TourResult as JSON")
     p.add_argument("--image", metavar="OUT.png", help="draw the map, goals and closed path")
@@ -125,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario)
         occupancy, goals = sc.map, sc.goals
     else:
-        options = {"threshold": args.threshold} if args.threshold is not None else {}
+        options = {k: v for k, v in (("threshold", args.threshold), ("unknown", args.unknown)) if v}
         occupancy = load_map(args.map, **options)
         goals = None
     if args.goals is not None:
@@ -138,12 +149,14 @@ def run(args: argparse.Namespace) -> int:
         if occupancy.frame is None:
             raise GoalError("--goals-frame world needs a map with a world frame (ROS YAML)")
         goals = occupancy.frame.world_to_pixel(goals)
+    original = occupancy
     if args.robot_radius is not None:
         occupancy = occupancy.inflate(args.robot_radius)
     elif args.robot_radius_m is not None:
         if occupancy.frame is None:
             raise GoalError("--robot-radius-m needs a map with a world frame (ROS YAML)")
         occupancy = occupancy.inflate(radius_m=args.robot_radius_m)
+    goals = check_goals(original, occupancy, goals, args)
 
     options = planner_options_from(args)
     result = plan_tour(occupancy, goals, planner=args.planner, seed=args.seed, **options)
@@ -151,6 +164,52 @@ def run(args: argparse.Namespace) -> int:
 
     write_outputs(args, occupancy, result)
     return 0 if result.success else 1
+
+
+def check_goals(
+    original: OccupancyMap, occupancy: OccupancyMap, goals: Any, args: argparse.Namespace
+) -> Any:
+    """:func:`validate_goals`, with messages that say "inside the inflated obstacles" for a
+    goal only the robot radius covers, and give world coordinates when goals were given so."""
+    g = np.asarray(goals, dtype=np.float64)
+    world = args.goals_frame == "world" and occupancy.frame is not None
+
+    def where(k: int) -> str:
+        x, y = g[k]
+        if world and occupancy.frame is not None:
+            wx, wy = occupancy.frame.pixel_to_world(g[k])[0]
+            return f"goal {k} at world ({wx:g}, {wy:g}) m (pixel ({x:g}, {y:g}))"
+        return f"goal {k} at ({x:g}, {y:g})"
+
+    if g.ndim == 2 and g.shape[1:] == (2,) and len(g):
+        inside = original.contains(g)
+        for k in range(len(g)):
+            if inside[k] and original.in_unknown(g[k]) and not original.point_free(g[k]):
+                raise GoalError(
+                    f"{where(k)} is in unknown space (the map marks it neither free nor "
+                    "occupied; --unknown free plans through unknown space)"
+                )
+        for k in range(len(g) if occupancy is not original else 0):
+            if inside[k] and original.point_free(g[k]) and not occupancy.point_free(g[k]):
+                radius = (
+                    f"{args.robot_radius_m:g} m"
+                    if args.robot_radius_m is not None
+                    else f"{args.robot_radius:g} px"
+                )
+                raise GoalError(
+                    f"{where(k)} is inside the inflated obstacles (robot radius {radius}): "
+                    "it is free on the map but closer than the radius to an obstacle"
+                )
+    try:
+        return validate_goals(occupancy, g)
+    except GoalError as exc:
+        if not world:
+            raise
+        text = str(exc)
+        m = re.match(r"goal (\d+) at \([^)]*\)(.*)", text, re.S)
+        if m is None:
+            raise
+        raise GoalError(where(int(m.group(1))) + m.group(2)) from None
 
 
 def check_outputs(args: argparse.Namespace) -> None:

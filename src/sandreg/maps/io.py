@@ -5,15 +5,19 @@ Formats, chosen by the file's suffix:
 * images ``.png .jpg .jpeg .bmp .gif .tif .tiff .pgm`` — dark = obstacle: a pixel is occupied
   when its grey level is below ``threshold`` (0-255, default 128).  Mid-grey JPEG ringing near
   edges is thereby decided by the nearer of black and white; pass ``threshold`` to change it.
+  A ``.pgm`` holding map_server's unknown grey (205) is read with a warning, unless
+  ``unknown`` says what 205 is (``"occupied"`` or ``"free"``).
 * ``.npy`` — a 2-D array; nonzero (or True) = occupied.
 * ``.yaml`` / ``.yml`` — a ROS ``map_server`` map: ``image``, ``resolution``, ``origin``,
   ``negate``, ``occupied_thresh``, ``free_thresh`` are honoured; cells between the two
-  thresholds are *unknown* and count as occupied unless ``unknown_occupied=False``.
+  thresholds are *unknown* and count as occupied unless ``unknown="free"``.
 * ``.map`` — a MovingAI benchmark grid: ``.``, ``G`` and ``S`` are free, anything else occupied.
 """
 
 from __future__ import annotations
 
+import inspect
+import logging
 import math
 import os
 from collections.abc import Callable
@@ -28,6 +32,8 @@ from PIL import Image, UnidentifiedImageError
 from sandreg._atomic import atomic_path, check_writable
 from sandreg.errors import MapError
 from sandreg.maps.occupancy import OccupancyMap, WorldFrame
+
+log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".pgm")
 
@@ -47,13 +53,41 @@ def _read_grey(path: Path) -> NDArray[np.uint8]:
         raise MapError(f"cannot read map image {path}: {exc}") from None
 
 
-def load_image(path: str | os.PathLike[str], *, threshold: int = 128) -> OccupancyMap:
-    """Load an image map: grey level < ``threshold`` is occupied."""
+UNKNOWN_GREY = 205
+"""map_server's grey for unknown cells in the images it saves."""
+UNKNOWN_CHOICES = ("occupied", "free")
+
+
+def _check_unknown(unknown: str | None) -> None:
+    if unknown is not None and unknown not in UNKNOWN_CHOICES:
+        raise MapError(f"unknown must be one of {', '.join(UNKNOWN_CHOICES)}, got {unknown!r}")
+
+
+def load_image(
+    path: str | os.PathLike[str], *, threshold: int = 128, unknown: str | None = None
+) -> OccupancyMap:
+    """Load an image map: grey level < ``threshold`` is occupied (see the module docstring
+    for ``unknown``)."""
     p = Path(path)
     if not 0 < threshold <= 255:
-        raise ValueError(f"threshold must be in 1..255, got {threshold}")
+        raise MapError(f"threshold must be in 1..255, got {threshold}")
+    _check_unknown(unknown)
     grey = _read_grey(p)
-    return OccupancyMap(grey < threshold, name=p.stem)
+    occupied = grey < threshold
+    marked = grey == UNKNOWN_GREY if p.suffix.lower() == ".pgm" else None
+    if marked is not None and marked.any():
+        if unknown is None:
+            log.warning(
+                "%s holds %d pixels of map_server's unknown grey (205), read as %s by the "
+                "grey threshold; load the map's .yaml, or say --unknown occupied|free",
+                p,
+                int(marked.sum()),
+                "free" if UNKNOWN_GREY >= threshold else "occupied",
+            )
+        else:
+            occupied = np.where(marked, unknown == "occupied", occupied)
+        return OccupancyMap(occupied, name=p.stem, unknown=marked)
+    return OccupancyMap(occupied, name=p.stem)
 
 
 def load_npy(path: str | os.PathLike[str]) -> OccupancyMap:
@@ -72,9 +106,12 @@ def load_npy(path: str | os.PathLike[str]) -> OccupancyMap:
     return OccupancyMap(arr != 0, name=p.stem)
 
 
-def load_ros_yaml(path: str | os.PathLike[str], *, unknown_occupied: bool = True) -> OccupancyMap:
-    """Load a ROS ``map_server`` YAML + image pair."""
+def load_ros_yaml(
+    path: str | os.PathLike[str], *, unknown: str | None = "occupied"
+) -> OccupancyMap:
+    """Load a ROS ``map_server`` YAML + image pair (unknown cells occupied by default)."""
     p = Path(path)
+    _check_unknown(unknown)
     try:
         meta = yaml.safe_load(p.read_text())
     except FileNotFoundError:
@@ -112,12 +149,12 @@ def load_ros_yaml(path: str | os.PathLike[str], *, unknown_occupied: bool = True
     prob = grey / 255.0 if negate else (255.0 - grey) / 255.0
     occupied = prob > occ_t
     free = prob < free_t
-    unknown = ~occupied & ~free
-    grid = occupied | unknown if unknown_occupied else occupied
+    marked = ~occupied & ~free
+    grid = occupied | marked if unknown in (None, "occupied") else occupied
     frame = WorldFrame(
         resolution=resolution, origin=(origin[0], origin[1], origin[2]), height=grid.shape[0]
     )
-    return OccupancyMap(grid, frame=frame, name=p.stem)
+    return OccupancyMap(grid, frame=frame, name=p.stem, unknown=marked)
 
 
 _MOVINGAI_FREE = frozenset(".GS")
@@ -173,6 +210,13 @@ def load_map(path: str | os.PathLike[str], **options: Any) -> OccupancyMap:
         )
     if not p.exists():
         raise MapError(f"map file not found: {p}")
+    accepted = inspect.signature(loader).parameters
+    for name in options:
+        if name not in accepted:
+            takes = ", ".join(
+                s for s, f in sorted(_LOADERS.items()) if name in inspect.signature(f).parameters
+            )
+            raise MapError(f"--{name} does not apply to {p.suffix} maps ({p}); only to {takes}")
     return loader(p, **options)
 
 

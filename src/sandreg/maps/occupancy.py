@@ -76,6 +76,8 @@ class OccupancyMap:
         occupied: ``(H, W)`` bool array, True = occupied.
         frame: optional world placement (ROS maps).
         name: a label used in messages and pictures.
+        unknown: optional ``(H, W)`` bool, the cells the map file marks as unknown (kept for
+            messages; whether they are occupied is decided when loading).
 
     Example:
         >>> grid = np.zeros((4, 4), dtype=bool); grid[1, 1] = True
@@ -87,6 +89,7 @@ class OccupancyMap:
     occupied: NDArray[np.bool_]
     frame: WorldFrame | None = None
     name: str = "map"
+    unknown: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -98,6 +101,11 @@ class OccupancyMap:
         grid = np.ascontiguousarray(grid.astype(np.bool_, copy=True))
         grid.setflags(write=False)
         object.__setattr__(self, "occupied", grid)
+        if self.unknown is not None:
+            mask = np.asarray(self.unknown, dtype=bool)
+            if mask.shape != grid.shape:
+                raise ValueError(f"unknown mask {mask.shape} differs from the grid {grid.shape}")
+            object.__setattr__(self, "unknown", mask if mask.any() else None)
 
     # --- basic properties -------------------------------------------------------------
     @property
@@ -184,11 +192,17 @@ class OccupancyMap:
     def inflate(
         self, radius_px: float | None = None, *, radius_m: float | None = None
     ) -> OccupancyMap:
-        """Grow obstacles by a robot radius.
+        """Grow obstacles by a robot radius, so that every free point keeps that clearance.
 
-        A free pixel becomes occupied when its centre lies within ``radius`` of the centre of an
-        occupied pixel or of a pixel outside the map.  Give the radius in pixels, or in metres
-        (``radius_m``) for maps with a world frame.
+        Rule: a free pixel stays free only when *every point* of it lies at least ``radius``
+        from every occupied pixel and from the outside of the map (the distance between
+        closed squares); otherwise it becomes occupied.  Any path through the remaining free
+        space therefore keeps at least ``radius`` from the original obstacles (tested against
+        an exact clearance check).  The distance between two pixel squares at offset
+        ``(dr, dc)`` is ``hypot(max(|dr| - 1, 0), max(|dc| - 1, 0))``, which is the distance
+        between pixel centres once the obstacles are grown by their 8 neighbours: one exact
+        Euclidean distance transform.  Give the radius in pixels, or in metres (``radius_m``)
+        for maps with a world frame.
         """
         if (radius_px is None) == (radius_m is None):
             raise ValueError("give exactly one of radius_px and radius_m")
@@ -202,12 +216,22 @@ class OccupancyMap:
         if radius_px == 0:
             return self
         padded = np.pad(self.occupied, 1, constant_values=True)
-        dist = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
-        grown = self.occupied | (dist <= radius_px + 1e-9)  # 0.3 m / 0.1 m is 2.9999...
-        return OccupancyMap(grown, frame=self.frame, name=self.name)
+        touching = ndimage.binary_dilation(padded, structure=np.ones((3, 3), dtype=bool))
+        dist = ndimage.distance_transform_edt(~touching)[1:-1, 1:-1]
+        # strictly closer than the radius is too close (1e-9: 0.3 m / 0.1 m is 2.9999...)
+        grown = self.occupied | (dist < radius_px - 1e-9)
+        return OccupancyMap(grown, frame=self.frame, name=self.name, unknown=self.unknown)
 
     def with_name(self, name: str) -> OccupancyMap:
-        return OccupancyMap(self.occupied, frame=self.frame, name=name)
+        return OccupancyMap(self.occupied, frame=self.frame, name=name, unknown=self.unknown)
+
+    def in_unknown(self, point: ArrayLike) -> bool:
+        """True when ``point`` lies in a cell the map file marked unknown."""
+        if self.unknown is None:
+            return False
+        x, y = (float(v) for v in np.asarray(point, dtype=np.float64).ravel()[:2])
+        r, c = math.floor(y), math.floor(x)
+        return 0 <= r < self.height and 0 <= c < self.width and bool(self.unknown[r, c])
 
     def __repr__(self) -> str:
         h, w = self.shape
