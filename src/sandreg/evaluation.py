@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import json
 import os
 import time
 from collections.abc import Iterable
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sandreg import _json as strict_json
 from sandreg._atomic import atomic_open
 from sandreg.data.sample import Sample
 
@@ -135,7 +135,7 @@ def write_report(
     root.mkdir(parents=True, exist_ok=True)
     metrics = {**ev.metrics(), **info}
     with atomic_open(root / "metrics.json") as fh:
-        json.dump(metrics, fh, indent=1)
+        strict_json.dump(metrics, fh)
     with atomic_open(root / "predictions.csv", "w") as fh:
         cols = ["case", "predicted", "exact", "euclidean", "dice", "iou", "coverage", "family"]
         w = csv.DictWriter(fh, fieldnames=cols)

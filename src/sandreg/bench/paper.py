@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from sandreg import __version__
+from sandreg._json import strict
 from sandreg.planners.base import MultiGoalPlanner, TourResult
 from sandreg.scenarios import load_scenario
 
@@ -254,7 +255,7 @@ def _write_folder(
     os.umask(umask)
     os.chmod(tmp, 0o777 & ~umask)
     try:
-        (tmp / "records.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+        (tmp / "records.json").write_text(json.dumps(strict(doc), indent=1, allow_nan=False) + "\n")
         _write_csv(tmp / "records.csv", doc["records"], doc["machine"])
         (tmp / "summary.md").write_text(summary_markdown(doc))
         _plots(tmp, doc, records, optima)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
+from sandreg import _json as strict_json
 from sandreg.cli.types import bounded, positive_int
 from sandreg.errors import OptionError
 
@@ -69,7 +69,7 @@ def _sreg(args: argparse.Namespace) -> int:
     )
     print(format_table(doc))
     with atomic_open(args.json) as fh:
-        json.dump(doc, fh, indent=1, allow_nan=False)
+        strict_json.dump(doc, fh)
     print(f"wrote {args.json}")
     return 0
 
@@ -94,7 +94,7 @@ def _planners(args: argparse.Namespace) -> int:
     )
     print(format_table(doc))
     with atomic_open(args.json) as fh:
-        json.dump(doc, fh, indent=1)
+        strict_json.dump(doc, fh)
     print(f"wrote {args.json}")
     return 0
 

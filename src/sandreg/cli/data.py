@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from sandreg import _json as strict_json
 from sandreg.data.build import DEFAULT_SHARD_SIZE, export_cemp, generate_dataset, list_executors
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.sample import DEFAULT_BAND_PX
@@ -199,6 +199,6 @@ def _stats(args: argparse.Namespace) -> int:
         xlabel="detour",
     )
     with atomic_open(out / "stats.json") as fh:
-        json.dump(st, fh, indent=1)
+        strict_json.dump(st, fh)
     print(f"wrote {out / 'stats.json'}, length_hist.png, detour_hist.png")
     return 0

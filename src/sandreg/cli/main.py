@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -24,6 +26,7 @@ COMMANDS = {
 }
 
 EXIT_USAGE = 2
+EXIT_BUG = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -81,14 +84,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(levelname)s %(name)s: %(message)s",
     )
+    name = f"sandreg {args.command}"
     try:
         return int(args._run(args))
     except SandregError as exc:
-        print(f"sandreg {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (| head): stop quietly
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except OSError as exc:  # a full disk, a permission, a vanished file: the user's to fix
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except Exception as exc:  # a bug: say so in one line; -v shows the traceback
+        print(
+            f"{name}: internal error: {type(exc).__name__}: {exc} "
+            "(please report it; run with -v for the traceback)",
+            file=sys.stderr,
+        )
+        if args.verbose:
+            traceback.print_exc()
+        return EXIT_BUG
 
 
 if __name__ == "__main__":  # pragma: no cover
