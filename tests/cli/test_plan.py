@@ -321,6 +321,11 @@ def test_world_goals_with_negative_coordinates_on_a_ros_map(tmp_path) -> None:
     doc = json.loads((tmp_path / "o.json").read_text())
     assert doc["success"] and doc["planner"] == "sreg"
     np.testing.assert_allclose(doc["goals"][0], [10.0, 70.0])  # (-1.5, -1.0) m -> pixels
+    np.testing.assert_allclose(doc["goals_world"][0], [-1.5, -1.0])
+    assert doc["frame"] == {"resolution": 0.05, "origin": [-2.0, -1.5, 0.0]}
+    assert doc["cost_m"] == pytest.approx(doc["cost"] * 0.05)
+    np.testing.assert_allclose(doc["path_world"][0], doc["goals_world"][0], atol=1e-6)
+    assert len(doc["path_world"]) == len(doc["path"])
 
 
 def test_every_readme_plan_command_runs_as_written(tmp_path) -> None:

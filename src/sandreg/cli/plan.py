@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import itertools
-import json
 import logging
 import math
 import re
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path, check_writable
 from sandreg.cli.types import bounded, nonneg_float, nonneg_int, positive_float, unit_float
 from sandreg.errors import GoalError, OptionError, OutputError
@@ -232,14 +232,25 @@ def check_outputs(args: argparse.Namespace) -> None:
             check_writable(out)
 
 
+def result_document(result: TourResult, occupancy: OccupancyMap) -> dict[str, Any]:
+    """The ``--json`` document: the result, plus the world frame's view for ROS maps."""
+    doc = result.to_dict()
+    frame = occupancy.frame
+    if frame is not None:
+        doc["frame"] = {"resolution": frame.resolution, "origin": list(frame.origin)}
+        doc["goals_world"] = frame.pixel_to_world(result.goals).tolist()
+        doc["path_world"] = frame.pixel_to_world(result.path).tolist() if len(result.path) else []
+        doc["cost_m"] = result.cost * frame.resolution if result.success else None
+    return doc
+
+
 def write_outputs(args: argparse.Namespace, occupancy: Any, result: TourResult) -> None:
     """Write the JSON and the picture together: both, or neither (on any error)."""
     with contextlib.ExitStack() as stack:
         if args.json:
             tmp = stack.enter_context(atomic_path(args.json, suffix=".json"))
             with open(tmp, "w") as fh:
-                json.dump(result.to_dict(), fh, indent=1, allow_nan=False)
-                fh.write("\n")
+                strict_json.dump(result_document(result, occupancy), fh)
         if args.image:
             from sandreg.plotting import save_tour_image
 
