@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from sandreg import _json as strict_json
 from sandreg._atomic import atomic_open
-from sandreg.data.sample import Sample
+from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_mask
 
 
 def path_coverage(
@@ -36,6 +36,27 @@ def path_coverage(
     c = np.clip(np.floor(s[:, 0]).astype(int), 0, w - 1)
     r = np.clip(np.floor(s[:, 1]).astype(int), 0, h - 1)
     return float(region[r, c].mean())
+
+
+def region_connects(
+    occupied: NDArray[np.bool_],
+    region: NDArray[np.bool_],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    radius: float = GOAL_RADIUS_PX,
+) -> bool:
+    """True when the region plus the two goal discs joins the goals through free pixels
+    (4-connected): what a region-guided planner needs to avoid its fallback."""
+    from scipy import ndimage
+
+    mask = (
+        region | disc_mask(occupied.shape, start, radius) | disc_mask(occupied.shape, goal, radius)
+    )
+    mask &= ~occupied
+    labels, _ = ndimage.label(mask, structure=ndimage.generate_binary_structure(2, 1))
+    h, w = occupied.shape
+    (ca, ra), (cb, rb) = ((min(int(p[0]), w - 1), min(int(p[1]), h - 1)) for p in (start, goal))
+    return bool(labels[ra, ca] > 0 and labels[ra, ca] == labels[rb, cb])
 
 
 def dice_iou(pred: NDArray[np.bool_], label: NDArray[np.bool_]) -> tuple[float, float]:
@@ -62,11 +83,40 @@ class Evaluation:
         rel = np.abs(pred - exact) / exact
         rel_e = np.abs(eucl - exact) / exact
         mse, mse_e = float(np.mean((pred - exact) ** 2)), float(np.mean((eucl - exact) ** 2))
+        detour = exact / np.maximum(eucl, 1e-12)
+        bins = {
+            "<1.05": detour < 1.05,
+            "1.05-1.5": (detour >= 1.05) & (detour <= 1.5),
+            ">1.5": detour > 1.5,
+        }
+        families = sorted({str(c.get("family", "")) for c in self.cases})
+        fam = np.array([str(c.get("family", "")) for c in self.cases])
+        connected = np.array([bool(c.get("region_connected", False)) for c in self.cases])
+
+        def group(mask: NDArray[np.bool_]) -> dict[str, Any]:
+            if not mask.any():
+                return {"n": 0, "median_rel_error": None, "mse_ratio_to_euclidean": None}
+            m_e = float(np.mean((eucl[mask] - exact[mask]) ** 2))
+            return {
+                "n": int(mask.sum()),
+                "median_rel_error": float(np.median(rel[mask])),
+                "p90_rel_error": float(np.percentile(rel[mask], 90)),
+                "mse_ratio_to_euclidean": float(np.mean((pred[mask] - exact[mask]) ** 2)) / m_e
+                if m_e
+                else None,
+                "region_connected": float(connected[mask].mean()),
+            }
+
         return {
             "n": len(self.cases),
             "median_rel_error": float(np.median(rel)),
             "mean_rel_error": float(np.mean(rel)),
             "p90_rel_error": float(np.percentile(rel, 90)),
+            "p99_rel_error": float(np.percentile(rel, 99)),
+            "region_connected": float(connected.mean()),
+            "worse_than_straight_line": float(np.mean(rel > rel_e)),
+            "by_detour": {k: group(v) for k, v in bins.items()},
+            "by_family": {f: group(fam == f) for f in families},
             "mae": float(np.mean(np.abs(pred - exact))),
             "mse": mse,
             "mse_euclidean": mse_e,
@@ -108,6 +158,7 @@ def evaluate_samples(
                     "dice": dice,
                     "iou": iou,
                     "coverage": path_coverage(hard, s.path),
+                    "region_connected": region_connects(s.occupied, hard, s.start, s.goal),
                     "family": s.family,
                 }
             )
@@ -137,7 +188,17 @@ def write_report(
     with atomic_open(root / "metrics.json") as fh:
         strict_json.dump(metrics, fh)
     with atomic_open(root / "predictions.csv", "w") as fh:
-        cols = ["case", "predicted", "exact", "euclidean", "dice", "iou", "coverage", "family"]
+        cols = [
+            "case",
+            "predicted",
+            "exact",
+            "euclidean",
+            "dice",
+            "iou",
+            "coverage",
+            "region_connected",
+            "family",
+        ]
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for c in ev.cases:

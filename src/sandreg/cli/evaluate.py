@@ -111,7 +111,18 @@ def run(args: argparse.Namespace) -> int:
         f"{m['mae_euclidean']:.2f} / {m['mse_euclidean']:.1f}; ratio "
         f"{m['mse_ratio_to_euclidean']:.3f})"
     )
+    print(
+        f"p90 / p99 rel     {m['p90_rel_error']:.2%} / {m['p99_rel_error']:.2%}   "
+        f"(worse than the straight line in {m['worse_than_straight_line']:.1%} of pairs)"
+    )
     print(f"Dice / IoU        {m['dice']:.3f} / {m['iou']:.3f}")
+    print(
+        f"region connected  {m['region_connected']:.1%} (region > 0.5 plus the goal discs "
+        "joins the goals through free pixels)"
+    )
+    for k, g in m["by_detour"].items():
+        if g["n"]:
+            print(f"  detour {k:9s} {g['n']:5d} pairs, median rel error {g['median_rel_error']:.2%}")
     print(
         f"coverage          {m['coverage']:.1%} of the exact path inside the region "
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"

@@ -1,0 +1,48 @@
+"""Evaluation metrics that the planner needs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sandreg.evaluation import Evaluation, region_connects
+
+
+def test_region_connects_only_through_free_pixels() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[:, 20] = True  # a wall with no door
+    a, b = np.array([5.5, 20.5]), np.array([35.5, 20.5])
+    straight = np.zeros((40, 40), bool)
+    straight[18:23, :] = True  # a band straight through the wall
+    assert not region_connects(occ, straight, a, b)
+    occ[2:6, 20] = False  # a door at the top; a region that goes through it connects
+    around = straight.copy()
+    around[0:23, 3:8] = True
+    around[0:6, 3:38] = True
+    around[0:23, 33:38] = True
+    assert region_connects(occ, around, a, b)
+    assert not region_connects(occ, straight, a, b)
+
+
+def test_metrics_by_detour_family_and_against_the_straight_line() -> None:
+    ev = Evaluation()
+    for k, (pred, exact, eucl, fam) in enumerate(
+        [(100, 100, 99, "a"), (130, 100, 80, "a"), (150, 200, 100, "b"), (210, 200, 100, "b")]
+    ):
+        ev.cases.append(
+            {
+                "case": k,
+                "predicted": pred,
+                "exact": exact,
+                "euclidean": eucl,
+                "dice": 1.0,
+                "iou": 1.0,
+                "coverage": 1.0,
+                "region_connected": k != 2,
+                "family": fam,
+            }
+        )
+    m = ev.metrics()
+    assert m["region_connected"] == 0.75
+    assert m["worse_than_straight_line"] == 0.25  # case 1: 30% off against the line's 20%
+    assert m["by_detour"]["<1.05"]["n"] == 1 and m["by_detour"][">1.5"]["n"] == 2
+    assert m["by_family"]["b"]["region_connected"] == 0.5
