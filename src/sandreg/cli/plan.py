@@ -37,6 +37,7 @@ NAMED_OPTIONS = {
     "runtime": "runtime",
     "max_samples": "max_samples",
     "step_size": "step_size",
+    "time_limit": "time_limit_s",
     "k": "k",
 }
 
@@ -82,6 +83,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     opts.add_argument(
         "--step-size", type=positive_float, metavar="PX", help="RRT/SFF step length in pixels"
+    )
+    opts.add_argument(
+        "--time-limit",
+        type=positive_float,
+        metavar="S",
+        help="RRT* baselines: seconds per planner query (on top of --max-samples)",
     )
     opts.add_argument(
         "--k", type=unit_float, metavar="K", help="sreg: share of goal-biased samples (0.1)"
