@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from sandreg import _json as strict_json
-from sandreg.cli.types import bounded, positive_int
+from sandreg.cli.types import bounded, positive_float, positive_int
 from sandreg.errors import OptionError
 
 HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
@@ -16,10 +16,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
     pl = sub.add_parser("planners", help="single-query planners (and OMPL's RRT* if installed)")
     pl.add_argument("--scenarios", default="simple,complex")
-    pl.add_argument("--queries", type=int, default=5, help="goal pairs per scenario")
-    pl.add_argument("--seeds", type=int, default=5)
-    pl.add_argument("--budget", type=int, default=2000, help="samples per run")
-    pl.add_argument("--step-size", type=float, default=8.0)
+    pl.add_argument("--queries", type=positive_int, default=5, help="goal pairs per scenario")
+    pl.add_argument("--seeds", type=positive_int, default=5)
+    pl.add_argument(
+        "--budget",
+        type=bounded(int, "an integer from 1 to 5,000,000", low=1, high=5_000_000),
+        default=2000,
+        help="samples per run",
+    )
+    pl.add_argument("--step-size", type=positive_float, default=8.0)
     pl.add_argument("--no-ompl", action="store_true", help="skip OMPL even if installed")
     pl.add_argument("--json", default="bench-planners.json", metavar="OUT")
     pl.set_defaults(_action=_planners)

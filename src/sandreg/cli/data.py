@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from sandreg import _json as strict_json
+from sandreg.cli.types import bounded, positive_float, positive_int
 from sandreg.data.build import DEFAULT_SHARD_SIZE, export_cemp, generate_dataset, list_executors
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.sample import DEFAULT_BAND_PX
@@ -25,9 +26,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     g = sub.add_parser("generate", help="generate labelled samples (exact ground truth)")
     g.add_argument("--out", required=True, metavar="DIR", help="dataset folder (resumable)")
-    g.add_argument("--n", type=int, default=16000, help="number of samples (default 16000)")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    g.add_argument(
+        "--n", type=positive_int, default=16000, help="number of samples (default 16000)"
+    )
+    g.add_argument(
+        "--seed",
+        type=bounded(int, "an integer from 0 to 2**32 - 1", low=0, high=2**32 - 1),
+        default=0,
+    )
+    g.add_argument(
+        "--workers", type=positive_int, default=None, help="processes (default: all cores)"
+    )
     g.add_argument(
         "--families",
         default=",".join(list_families()),
@@ -35,12 +44,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--band",
-        type=float,
+        type=positive_float,
         default=DEFAULT_BAND_PX,
         help=f"region label width in px (default {DEFAULT_BAND_PX:g})",
     )
-    g.add_argument("--size", type=int, default=256, help="map side in px (default 256)")
-    g.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE)
+    g.add_argument(
+        "--size",
+        type=bounded(int, "an integer from 32 to 4096", low=32, high=4096),
+        default=256,
+        help="map side in px (default 256)",
+    )
+    g.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE)
     g.add_argument(
         "--executor",
         choices=list_executors(),
@@ -52,17 +66,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c = sub.add_parser("import-cemp", help="convert a CEMP split folder to our format")
     c.add_argument("split", metavar="SPLIT_FOLDER", help="e.g. ../shared/datasets/cemp/TRAIN")
     c.add_argument("--out", required=True, metavar="DIR")
-    c.add_argument("--workers", type=int, default=None)
-    c.add_argument("--band", type=float, default=DEFAULT_BAND_PX)
-    c.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE)
+    c.add_argument("--workers", type=positive_int, default=None)
+    c.add_argument("--band", type=positive_float, default=DEFAULT_BAND_PX)
+    c.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE)
     c.set_defaults(_action=_import_cemp)
 
     s = sub.add_parser("show", help="a grid of inputs and labels (paper Fig. 6a/b)")
     s.add_argument("dir", metavar="DIR")
-    s.add_argument("--n", type=int, default=16)
+    s.add_argument(
+        "--n", type=bounded(int, "an integer from 1 to 256", low=1, high=256), default=16
+    )
     s.add_argument("--out", required=True, metavar="grid.png")
     s.add_argument("--split", choices=("all", "train", "val", "test"), default="all")
-    s.add_argument("--seed", type=int, default=0, help="which samples to pick")
+    s.add_argument(
+        "--seed",
+        type=bounded(int, "an integer from 0 to 2**32 - 1", low=0, high=2**32 - 1),
+        default=0,
+        help="which samples to pick",
+    )
     s.set_defaults(_action=_show)
 
     t = sub.add_parser("stats", help="counts per family and split; length/detour histograms")

@@ -6,6 +6,7 @@ import argparse
 from collections.abc import Iterator
 from typing import Any
 
+from sandreg.cli.types import positive_int
 from sandreg.data.sample import Sample
 
 HELP = "evaluate the network on a dataset split or a CEMP split folder"
@@ -25,7 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="with --data: which split (default test)",
     )
     p.add_argument("--out", required=True, metavar="REPORT_DIR")
-    p.add_argument("--max", type=int, default=None, help="evaluate at most this many cases")
+    p.add_argument(
+        "--max", type=positive_int, default=None, help="evaluate at most this many cases"
+    )
     p.add_argument("--device", default="cpu")
     p.add_argument(
         "--precision",
@@ -39,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="torch",
         help="torch (default; the shipped .pt) or onnx (the shipped int8 .onnx, as planning runs)",
     )
-    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--batch-size", type=positive_int, default=32)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,7 +125,9 @@ def run(args: argparse.Namespace) -> int:
     )
     for k, g in m["by_detour"].items():
         if g["n"]:
-            print(f"  detour {k:9s} {g['n']:5d} pairs, median rel error {g['median_rel_error']:.2%}")
+            print(
+                f"  detour {k:9s} {g['n']:5d} pairs, median rel error {g['median_rel_error']:.2%}"
+            )
     print(
         f"coverage          {m['coverage']:.1%} of the exact path inside the region "
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from sandreg.cli.types import bounded, positive_float, positive_int
+
 HELP = "train the S&Reg network (checkpoint every epoch, --resume)"
 
 
@@ -23,16 +25,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="checkpoints and metrics.csv (default runs/train)",
     )
     p.add_argument("--preset", default="compact", help="model size: compact (default) or paper")
-    p.add_argument("--epochs", type=int, default=15)
-    p.add_argument("--batch-size", type=int, default=16)
-    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--epochs", type=positive_int, default=15)
+    p.add_argument("--batch-size", type=positive_int, default=16)
+    p.add_argument("--lr", type=positive_float, default=3e-4)
     p.add_argument(
         "--alphas",
         default=None,
         metavar="A1,A2,A3",
         help="weights of log BCE, log Dice, log MSE (default 1,1,0.1)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seed",
+        type=bounded(int, "an integer from 0 to 2**32 - 1", low=0, high=2**32 - 1),
+        default=0,
+    )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument(
         "--precision",
@@ -41,9 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="auto: bf16 autocast on CUDA or a CPU with native bf16, else fp32",
     )
     p.add_argument("--no-augment", action="store_true", help="no flips/rotations")
-    p.add_argument("--max-train", type=int, default=None, help="cap training samples")
-    p.add_argument("--max-val", type=int, default=2000, help="validation samples per epoch")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--max-train", type=positive_int, default=None, help="cap training samples")
+    p.add_argument(
+        "--max-val", type=positive_int, default=2000, help="validation samples per epoch"
+    )
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument(
         "--set",
