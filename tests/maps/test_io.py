@@ -133,3 +133,40 @@ def test_corrupt_files_name_the_file(tmp_path, name, content) -> None:
 def test_missing_file(tmp_path) -> None:
     with pytest.raises(MapError, match="not found"):
         load_map(tmp_path / "nope.png")
+
+
+@pytest.mark.parametrize(
+    ("array", "wall"),
+    [
+        (np.full((12, 12), 65535, np.uint16), 10000),  # 16-bit grey, dark-grey wall
+        (np.ones((12, 12), np.float32), 0.0),  # float in [0, 1]
+        (np.full((12, 12), 255.0, np.float32), 20.0),  # float in [0, 255]
+        (np.full((12, 12), 255, np.int32), 0),  # 32-bit integers in 0-255
+    ],
+)
+def test_wide_images_are_read_on_their_real_range(tmp_path, array, wall) -> None:
+    from PIL import Image
+
+    from sandreg.maps import load_map
+
+    array[:, 6] = wall
+    path = tmp_path / "m.tif"
+    Image.fromarray(array).save(path)
+    occ = load_map(path).occupied
+    assert occ[:, 6].all() and not occ[:, :6].any() and not occ[:, 7:].any()
+
+
+def test_ambiguous_wide_images_are_refused(tmp_path) -> None:
+    from PIL import Image
+
+    from sandreg.errors import MapError
+    from sandreg.maps import load_map
+
+    f = np.full((8, 8), 1000.0, np.float32)
+    Image.fromarray(f).save(tmp_path / "f.tif")
+    with pytest.raises(MapError, match=r"values in \[1000, 1000\]"):
+        load_map(tmp_path / "f.tif")
+    n = np.full((8, 8), np.nan, np.float32)
+    Image.fromarray(n).save(tmp_path / "n.tif")
+    with pytest.raises(MapError, match="non-finite"):
+        load_map(tmp_path / "n.tif")

@@ -38,10 +38,40 @@ log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".pgm")
 
 
+def _wide_to_grey(path: Path, mode: str, arr: NDArray[Any]) -> NDArray[np.uint8]:
+    """16-bit, 32-bit and float images on their real value range, as 0-255 grey levels.
+
+    16-bit (``I;16*``): 0-65535.  32-bit integers (``I``): 0-255 when no value exceeds 255,
+    else 0-65535 when none exceeds that; anything else is refused.  Float (``F``): 0-1 when
+    every value lies in [0, 1], else 0-255 when every value lies in [0, 255]; NaN or other
+    ranges are refused.  Never guessed in silence: a refused map names its range.
+    """
+    a = np.asarray(arr, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise MapError(f"map image {path} ({mode}) holds non-finite values")
+    lo, hi = float(a.min()), float(a.max())
+    if mode.startswith("I;16"):
+        full = 65535.0
+    elif mode == "F" and lo >= 0.0 and hi <= 1.0:
+        full = 1.0
+    elif lo >= 0.0 and hi <= 255.0:
+        full = 255.0
+    elif mode == "I" and lo >= 0.0 and hi <= 65535.0:
+        full = 65535.0
+    else:
+        raise MapError(
+            f"map image {path} ({mode}) has values in [{lo:g}, {hi:g}]: not a grey range "
+            "sandreg can read unambiguously (8-bit 0-255, 16-bit 0-65535, float 0-1 or 0-255)"
+        )
+    return np.rint(a / full * 255.0).astype(np.uint8)
+
+
 def _read_grey(path: Path) -> NDArray[np.uint8]:
     try:
         with Image.open(path) as im:
             im.load()
+            if im.mode.startswith("I") or im.mode == "F":
+                return _wide_to_grey(path, im.mode, np.asarray(im))
             if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
                 im = im.convert("RGBA")
                 bg = Image.new("RGBA", im.size, (255, 255, 255, 255))
