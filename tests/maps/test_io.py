@@ -170,3 +170,40 @@ def test_ambiguous_wide_images_are_refused(tmp_path) -> None:
     Image.fromarray(n).save(tmp_path / "n.tif")
     with pytest.raises(MapError, match="non-finite"):
         load_map(tmp_path / "n.tif")
+
+
+def test_ros_yaml_modes_follow_map_server(tmp_path) -> None:
+    import yaml
+    from PIL import Image
+
+    from sandreg.errors import MapError
+    from sandreg.maps import load_map
+
+    def write(mode: str, image: Image.Image, name: str):
+        image.save(tmp_path / f"{name}.png")
+        meta = {
+            "image": f"{name}.png",
+            "resolution": 0.1,
+            "origin": [0, 0, 0],
+            "occupied_thresh": 0.65,
+            "free_thresh": 0.196,
+            "mode": mode,
+        }
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(meta))
+        return tmp_path / f"{name}.yaml"
+
+    grey = np.array([[254, 205, 0, 128]], np.uint8)  # free, in-between, occupied, in-between
+    tri = load_map(write("trinary", Image.fromarray(grey), "t"))
+    assert tri.occupied.tolist() == [[False, True, True, True]]
+    assert tri.unknown is not None and tri.unknown.tolist() == [[False, True, False, True]]
+    rgba = np.zeros((1, 4, 4), np.uint8)
+    rgba[0, :, :3] = grey[0, :, None]
+    rgba[0, :, 3] = [255, 255, 255, 0]  # the last pixel transparent: unknown in scale mode
+    sc = load_map(write("scale", Image.fromarray(rgba, "RGBA"), "s"), unknown="free")
+    assert sc.occupied.tolist() == [[False, True, True, False]]  # in-between = obstacle
+    assert sc.unknown is not None and sc.unknown.tolist() == [[False, False, False, True]]
+    raw = np.array([[0, 50, 100, 255]], np.uint8)  # occupancy values; 255 = unknown
+    rw = load_map(write("raw", Image.fromarray(raw), "r"), unknown="free")
+    assert rw.occupied.tolist() == [[False, True, True, False]]
+    with pytest.raises(MapError, match="mode must be"):
+        load_map(write("fancy", Image.fromarray(grey), "f"))

@@ -9,8 +9,11 @@ Formats, chosen by the file's suffix:
   ``unknown`` says what 205 is (``"occupied"`` or ``"free"``).
 * ``.npy`` — a 2-D array; nonzero (or True) = occupied.
 * ``.yaml`` / ``.yml`` — a ROS ``map_server`` map: ``image``, ``resolution``, ``origin``,
-  ``negate``, ``occupied_thresh``, ``free_thresh`` are honoured; cells between the two
-  thresholds are *unknown* and count as occupied unless ``unknown="free"``.
+  ``negate``, ``occupied_thresh``, ``free_thresh`` and ``mode`` are honoured as map_server
+  does: ``trinary`` (default) makes cells between the two thresholds *unknown*; ``scale``
+  makes them partly occupied (obstacles here) and transparent pixels unknown; ``raw`` reads
+  the pixel as the occupancy value (0-100; above 100 unknown).  Unknown cells count as
+  occupied unless ``unknown="free"``.
 * ``.map`` — a MovingAI benchmark grid: ``.``, ``G`` and ``S`` are free, anything else occupied.
 """
 
@@ -136,6 +139,14 @@ def load_npy(path: str | os.PathLike[str]) -> OccupancyMap:
     return OccupancyMap(arr != 0, name=p.stem)
 
 
+def _transparent(path: Path) -> NDArray[np.bool_]:
+    """Fully transparent pixels (map_server's unknown cells in ``scale`` mode)."""
+    with Image.open(path) as im:
+        if im.mode in ("RGBA", "LA", "PA") or "transparency" in im.info:
+            return np.asarray(im.convert("RGBA"))[..., 3] == 0
+        return np.zeros((im.height, im.width), dtype=bool)
+
+
 def load_ros_yaml(
     path: str | os.PathLike[str], *, unknown: str | None = "occupied"
 ) -> OccupancyMap:
@@ -174,13 +185,27 @@ def load_ros_yaml(
     image_path = Path(str(meta["image"]))
     if not image_path.is_absolute():
         image_path = p.parent / image_path
+    mode = str(meta.get("mode", "trinary")).lower()
+    if mode not in ("trinary", "scale", "raw"):
+        raise MapError(f"map YAML {p}: mode must be trinary, scale or raw, got {meta['mode']!r}")
     grey = _read_grey(image_path).astype(np.float64)
-    # map_server: occupancy probability p = (255 - v) / 255, or v / 255 when negated.
-    prob = grey / 255.0 if negate else (255.0 - grey) / 255.0
-    occupied = prob > occ_t
-    free = prob < free_t
-    marked = ~occupied & ~free
-    grid = occupied | marked if unknown in (None, "occupied") else occupied
+    if mode == "raw":
+        # map_server raw: the pixel is the occupancy value itself (0-100); above 100 unknown
+        occupied = (grey >= occ_t * 100.0) & (grey <= 100.0)
+        free = grey <= free_t * 100.0
+        marked = grey > 100.0
+    else:
+        # occupancy probability p = (255 - v) / 255, or v / 255 when negated
+        prob = grey / 255.0 if negate else (255.0 - grey) / 255.0
+        occupied = prob > occ_t
+        free = prob < free_t
+        if mode == "trinary":
+            marked = ~occupied & ~free
+        else:  # scale: in-between values are known partial occupancy; transparency is unknown
+            marked = _transparent(image_path)
+    # in-between cells that are not unknown (scale, raw) are partly occupied: obstacles
+    between = ~occupied & ~free & ~marked
+    grid = occupied | between | (marked if unknown in (None, "occupied") else False)
     frame = WorldFrame(
         resolution=resolution, origin=(origin[0], origin[1], origin[2]), height=grid.shape[0]
     )
