@@ -36,6 +36,20 @@ def _save(plt: Any, fig: Any, path: str | os.PathLike[str], *, dpi: int) -> None
         plt.close(fig)
 
 
+def _crop_to_known(ax: Any, occupancy: OccupancyMap, result: TourResult) -> None:
+    """Show only the known part of a map with unknown space (ROS maps), and the goals."""
+    if occupancy.unknown is None:
+        return
+    rows, cols = np.nonzero(~occupancy.unknown)
+    if not len(rows):
+        return
+    xs = np.concatenate([cols, cols + 1, result.goals[:, 0]])
+    ys = np.concatenate([rows, rows + 1, result.goals[:, 1]])
+    pad = 0.02 * max(occupancy.shape)
+    ax.set_xlim(max(0.0, xs.min() - pad), min(occupancy.width, xs.max() + pad))
+    ax.set_ylim(min(occupancy.height, ys.max() + pad), max(0.0, ys.min() - pad))
+
+
 def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
     """Obstacles black, free white, in the pixel frame (origin top-left, y down)."""
     h, w = occupancy.shape
@@ -132,6 +146,7 @@ def save_tour_image(
             if result.fallback_legs:
                 title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
         ax.set_title(title, fontsize=8)
+        _crop_to_known(ax, occupancy, result)
     except BaseException:
         plt.close(fig)
         raise
