@@ -53,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _sreg(args: argparse.Namespace) -> int:
-    from sandreg._atomic import atomic_open, check_writable
+    from sandreg._atomic import check_writable
     from sandreg.bench.sreg import bench_sreg, format_table
     from sandreg.scenarios import load_scenario
 
@@ -72,10 +72,17 @@ def _sreg(args: argparse.Namespace) -> int:
         many_goals=args.many_goals,
         progress=lambda s: print(f"  {s}", file=sys.stderr),
     )
-    print(format_table(doc))
-    with atomic_open(args.json) as fh:
+    return _emit(format_table(doc), doc, args.json)
+
+
+def _emit(table: str, doc: dict[str, object], path: str) -> int:
+    """Print a benchmark's table and write its document as strict JSON."""
+    from sandreg._atomic import atomic_open
+
+    print(table)
+    with atomic_open(path) as fh:
         strict_json.dump(doc, fh)
-    print(f"wrote {args.json}")
+    print(f"wrote {path}")
     return 0
 
 
@@ -84,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _planners(args: argparse.Namespace) -> int:
-    from sandreg._atomic import atomic_open, check_writable
+    from sandreg._atomic import check_writable
     from sandreg.bench.planners import bench_planners, format_table
 
     check_writable(args.json)
@@ -97,11 +104,7 @@ def _planners(args: argparse.Namespace) -> int:
         with_ompl=not args.no_ompl,
         progress=lambda s: print(f"  {s}", file=sys.stderr),
     )
-    print(format_table(doc))
-    with atomic_open(args.json) as fh:
-        strict_json.dump(doc, fh)
-    print(f"wrote {args.json}")
-    return 0
+    return _emit(format_table(doc), doc, args.json)
 
 
 def _paper(args: argparse.Namespace) -> int:
