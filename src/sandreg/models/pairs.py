@@ -73,8 +73,8 @@ class PairRenderer:
 class NetRegions:
     """Regions held compactly in the network frame (uint8), resampled to the map on demand.
 
-    ``K`` regions of a 256 px network cost ``K * 64 KiB`` whatever the map's size
-    (1,225 pairs for 50 goals: 80 MiB).
+    ``K`` regions at the network's ``R`` x ``R`` output cost ``K * R * R`` bytes whatever the
+    map's size (the shipped network's R = 128: 1,225 pairs for 50 goals take 20 MiB).
     """
 
     def __init__(self, frame: NetworkFrame, probs_u8: NDArray[np.uint8]) -> None:
