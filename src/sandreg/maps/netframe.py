@@ -142,9 +142,6 @@ class NetworkFrame:
         rows, cols = self.map_pixel_index()
         return img[..., rows[:, None], cols[None, :]]
 
-    def describe(self) -> str:
-        h, w = self.map_shape
-        return f"{w}x{h} px map seen at {self.size}x{self.size} (scale {self.scale:.4g})"
 
 
 def resize_to_network(occupied: NDArray[np.bool_], size: int) -> tuple[NDArray[np.bool_], float]:

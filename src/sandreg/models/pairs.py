@@ -87,10 +87,6 @@ class NetRegions:
     def __getitem__(self, k: int) -> NDArray[np.float32]:
         return self.frame.to_map(self.probs_u8[k]).astype(np.float32) / np.float32(255.0)
 
-    def net(self, k: int) -> NDArray[np.float32]:
-        """Region ``k`` in the network frame (probabilities)."""
-        return self.probs_u8[k].astype(np.float32) / np.float32(255.0)
-
 
 class NetworkPairPredictor:
     """A :class:`~sandreg.planners.predictor.PairPredictor` around a batch forward pass.

@@ -180,13 +180,12 @@ class SRegPlanner:
         pts = np.stack([goals[[i for i, _ in pairs]], goals[[j for _, j in pairs]]], axis=1)
         pred = self.predictor.predict_pairs(occupancy, pts)
         t_tour = time.perf_counter()
-        weights = np.zeros((m, m))
+        predicted = np.zeros((m, m))
         straight = np.hypot(*(pts[:, 1] - pts[:, 0]).T)
         lengths = np.maximum(np.asarray(pred.lengths, dtype=np.float64), straight)
         for (i, j), d in zip(pairs, lengths):
-            weights[i, j] = weights[j, i] = d
-        predicted = weights.copy()
-        tour = solve_tour(weights, self.tour_method)
+            predicted[i, j] = predicted[j, i] = d
+        tour = solve_tour(predicted, self.tour_method)
         solved_on = predicted  # the matrix the kept tour was solved on (reported)
         t_paths = time.perf_counter()
         tour_s, repair_s = t_paths - t_tour, 0.0
