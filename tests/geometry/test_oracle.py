@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from reference import ref_shortest_path
-from sandreg.geometry import VisibilityGraph, path_free, path_length, shortest_path, shortest_paths
+from reference import ref_corner_edges, ref_shortest_path
+from sandreg.geometry import (
+    VisibilityGraph,
+    oracle,
+    path_free,
+    path_length,
+    shortest_path,
+    shortest_paths,
+)
 from sandreg.geometry.oracle import convex_corners
+from sandreg.geometry.segments import to_fixed
 
 
 def test_empty_map_is_straight_line(rng: np.random.Generator) -> None:
@@ -101,3 +109,88 @@ def test_cemp_lengths_never_exceed_rrt_star_costs(cemp_root) -> None:
     assert r.min() > 0.999  # never meaningfully above an RRT* path
     assert (r < 1).mean() < 0.02
     assert 1.10 < r.max() < 1.25  # and RRT* is far from optimal on some
+
+
+def _test_maps(seed: int) -> np.ndarray:
+    """Small maps of the kinds that stress the sweep: blocks, noise, pinch lattices, rooms."""
+    rng = np.random.default_rng(1000 + seed)
+    h, w = (int(v) for v in rng.integers(5, 90, 2))
+    kind = seed % 5
+    grid = np.zeros((h, w), bool)
+    if kind == 0:
+        for _ in range(int(rng.integers(1, 15))):
+            r, c = rng.integers(0, h), rng.integers(0, w)
+            grid[r : r + rng.integers(1, 20), c : c + rng.integers(1, 20)] = True
+    elif kind == 1:
+        grid = rng.random((h, w)) < rng.uniform(0.01, 0.7)
+    elif kind == 2:  # diagonal lattices: pinch points everywhere
+        diag = np.add.outer(np.arange(h), np.arange(w)) % int(rng.integers(2, 5)) == 0
+        grid = diag & (rng.random((h, w)) < 0.8)
+    elif kind == 3:  # walls with doors
+        grid[:: int(rng.integers(3, 9)), :] = True
+        grid[:, :: int(rng.integers(3, 9))] = True
+        grid &= rng.random((h, w)) < 0.85
+    else:  # speckle
+        grid = rng.random((h, w)) < 0.02
+    return grid
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_sweep_finds_exactly_the_all_pairs_edges(seed: int) -> None:
+    """The octant sweep gives the same taut visible edges as testing every corner pair."""
+    grid = _test_maps(seed)
+    edges = VisibilityGraph.build(grid).edges()
+    got = set(map(tuple, edges.tolist()))
+    assert len(got) == len(edges)  # each edge once
+    assert got == ref_corner_edges(grid)
+
+
+@pytest.mark.parametrize("handoff", [False, True])
+@pytest.mark.parametrize("seed", range(30))
+def test_a_star_in_ellipses_equals_the_whole_graph(seed: int, handoff: bool, monkeypatch) -> None:
+    """The ellipse-bounded A* (large maps) gives the whole graph's lengths, paths included,
+    whether it solves every pair itself or hands the long detours to the whole graph."""
+    grid = _test_maps(seed)
+    rng = np.random.default_rng(seed)
+    free_cells = np.argwhere(~grid)
+    if len(free_cells) < 6:
+        pytest.skip("no room for goals")
+    pts = free_cells[rng.choice(len(free_cells), 6, replace=False)][:, ::-1] + 0.5
+    whole = VisibilityGraph.build(grid).shortest_paths(pts)
+    assert whole.method == "graph"
+    monkeypatch.setattr(oracle, "FULL_GRAPH_CORNERS", -1)
+    monkeypatch.setattr(oracle, "GRAPH_SECONDS", -1.0)
+    monkeypatch.setattr(oracle, "ASTAR_SLACK", (0.0, 2.0) if handoff else (1e9, 1e9))
+    monkeypatch.setattr(oracle, "ASTAR_SECONDS", 1e9)
+    lazy = VisibilityGraph.build(grid).shortest_paths(pts)
+    assert lazy.method in ("a-star", "a-star+graph")
+    if not handoff:
+        assert lazy.method == "a-star"
+    np.testing.assert_allclose(lazy.lengths, whole.lengths, rtol=0, atol=1e-9)
+    for i, j in itertools.combinations(range(6), 2):
+        if np.isfinite(lazy.lengths[i, j]):
+            path = lazy.path(i, j)
+            assert path_free(grid, path)
+            assert path_length(path) == pytest.approx(lazy.lengths[i, j], abs=1e-9)
+
+
+def test_free_components_follow_the_pinch_rule() -> None:
+    grid = np.zeros((6, 6), bool)
+    grid[0:3, 0:3] = True
+    grid[3:6, 3:6] = True  # free quadrants touch only at the pinch point (3, 3)
+    vg = VisibilityGraph.build(grid)
+    a, b = (to_fixed(p) for p in ((4.5, 1.5), (1.5, 4.5)))
+    assert vg.component(a) != vg.component(b)
+    grid[2, 2] = False  # a free pixel at the corner joins them
+    vg = VisibilityGraph.build(grid)
+    assert vg.component(a) == vg.component(b)
+
+
+def test_time_limit_and_progress(monkeypatch) -> None:
+    grid = _test_maps(1)
+    lines: list[str] = []
+    with pytest.raises(oracle.OracleTimeLimit, match="time limit of 0 s"):
+        VisibilityGraph.build(grid).shortest_paths([(0.5, 0.5), (3.5, 3.5)], time_limit=0.0)
+    monkeypatch.setattr(oracle._Clock, "EVERY", 0.0)
+    VisibilityGraph.build(grid).shortest_paths([(0.5, 0.5), (3.5, 3.5)], progress=lines.append)
+    assert lines and all(line.startswith("oracle: ") for line in lines)

@@ -50,6 +50,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--workers", type=positive_int, default=None, help="processes (default: the CPUs)"
     )
     pp.set_defaults(_action=_paper)
+    from sandreg.bench.oracle import MAPS
+
+    orc = sub.add_parser("oracle", help="the exact oracle on large cluttered maps, with peers")
+    orc.add_argument(
+        "--maps", default=",".join(MAPS), help=f"comma-separated, from: {', '.join(MAPS)}"
+    )
+    orc.add_argument(
+        "--goals", type=bounded(int, "an integer from 2 to 50", low=2, high=50), default=12
+    )
+    orc.add_argument("--repeats", type=positive_int, default=3)
+    orc.add_argument("--no-peers", action="store_true", help="the oracle only")
+    orc.add_argument("--json", default="bench-oracle.json", metavar="OUT")
+    orc.set_defaults(_action=_oracle)
+
+
+def _oracle(args: argparse.Namespace) -> int:
+    from sandreg._atomic import check_writable
+    from sandreg.bench.oracle import MAPS, bench_oracle, format_table
+
+    check_writable(args.json)
+    names = [n.strip() for n in args.maps.split(",") if n.strip()]
+    unknown = [n for n in names if n not in MAPS]
+    if unknown or not names:
+        raise OptionError(
+            f"--maps: unknown map {', '.join(unknown) or '(none)'}; choose from {', '.join(MAPS)}"
+        )
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    doc = bench_oracle(
+        names, goals=args.goals, repeats=args.repeats, peers=not args.no_peers, log=log
+    )
+    return _emit(format_table(doc), doc, args.json)
 
 
 def _sreg(args: argparse.Namespace) -> int:

@@ -84,6 +84,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(levelname)s %(name)s: %(message)s",
     )
+    # progress lines of long runs (the exact oracle on large maps): plain, on stderr
+    progress = logging.getLogger("sandreg.progress")
+    if not progress.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        progress.addHandler(handler)
+    progress.setLevel(logging.INFO)
+    progress.propagate = False
     name = f"sandreg {args.command}"
     try:
         return int(args._run(args))

@@ -88,7 +88,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--time-limit",
         type=positive_float,
         metavar="S",
-        help="RRT* baselines: seconds per planner query (on top of --max-samples)",
+        help="sampling planners: seconds per query (on top of --max-samples); "
+        "oracle: seconds for the exact distances",
     )
     opts.add_argument(
         "--k", type=unit_float, metavar="K", help="sreg: share of goal-biased samples (0.1)"

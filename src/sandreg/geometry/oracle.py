@@ -3,10 +3,23 @@
 The obstacles are unions of closed unit squares, so a Euclidean shortest collision-free path
 is a polyline that bends only at *convex* obstacle corners: grid points where exactly one of
 the four surrounding pixels is occupied (outside the map counts as occupied).  The oracle
-builds, once per map, the visibility graph over those corners, keeping only edges that are
-*taut* at both ends (a shortest path wraps around a corner; it never turns away from it),
-with the exact integer line-of-sight test of :mod:`sandreg.geometry.segments`.  A query
-connects its points to the corners they see and runs Dijkstra.
+searches the visibility graph over those corners, keeping only edges that are *taut* at both
+ends (a shortest path wraps around a corner; it never turns away from it), with the exact
+integer line-of-sight test of :mod:`sandreg.geometry.segments`.  Edges come from an exact
+octant sweep per corner (:mod:`sandreg.geometry.sweep`) that visits only what the corner can
+see, instead of testing every corner pair.
+
+Two ways to answer a query, both exact:
+
+* **whole graph**: every corner's edges, then Dijkstra from each query point.  Used for maps
+  with few corners (every map of the training families) and whenever it is cheaper.
+* **ellipses** (maps with many corners): a shortest path from a to b of length at most L lies
+  in the ellipse {x : |xa| + |xb| <= L} (every point of it does), and a segment between two
+  points of that convex set stays in it.  So the graph restricted to the corners inside the
+  ellipses of all pairs, with bound L = (1 + slack) |ab|, contains every pair's shortest
+  path that is no longer than its bound: a pair whose search returns a length within its
+  bound is exact.  A pair that does not gets a second round with its returned length (a
+  real path, so an upper bound) as the bound, or the whole graph when that would cost more.
 
 The method is exact up to the fixed-point rounding of non-dyadic query points
 (1/65536 px; corners and pixel centres are exact).
@@ -14,20 +27,43 @@ The method is exact up to the fixed-point rounding of non-dyadic query points
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
-from sandreg.geometry.segments import (
-    FIXED_SCALE,
-    segment_free_fixed,
-    segments_free_fixed,
-    to_fixed,
-)
+from sandreg.errors import SandregError
+from sandreg.geometry.segments import FIXED_SCALE, segment_free_fixed, to_fixed
+from sandreg.geometry.sweep import build_tables, corner_edges_sweep, corner_successors
+
+Progress = Callable[[str], None]
+"""Receives one-line progress messages of long builds."""
+
+FULL_GRAPH_CORNERS = 4000
+"""Maps with at most this many corners always use the whole graph."""
+
+GRAPH_SECONDS = 3.0
+"""Larger maps use the whole graph when its build is estimated to take less than this."""
+
+ASTAR_EXPANSIONS = 20_000
+"""An A* run that expands more corners than this hands its pair to the whole graph."""
+
+ASTAR_SECONDS = 2.0
+"""The A* pass may take max(this, 1.5x the whole graph's estimate); then the rest of the
+pairs go to the whole graph."""
+
+ASTAR_SLACK = (0.25, 64.0)
+"""A pair whose ellipse would grow past (1 + a) |ab| + b goes to the whole graph: long
+detours (rooms, mazes) are what the whole graph does best."""
+
+
+class OracleTimeLimit(SandregError):
+    """The exact oracle ran past its time limit."""
 
 
 def convex_corners(occupied: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -49,73 +85,320 @@ def convex_corners(occupied: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDAr
     return corners, np.stack([sx, sy], axis=1).astype(np.int64)
 
 
-@njit(cache=True)
-def _corner_edges(
-    occ: np.ndarray, corners: np.ndarray, quad: np.ndarray, scale: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """All taut, visible corner-corner edges (i < j) with their lengths."""
-    v = corners.shape[0]
-    cap = 1024
-    ei = np.empty(cap, dtype=np.int64)
-    ej = np.empty(cap, dtype=np.int64)
-    n = 0
-    for i in range(v):
-        xi = corners[i, 0]
-        yi = corners[i, 1]
-        si = quad[i, 0] * quad[i, 1]
-        for j in range(i + 1, v):
-            dx = corners[j, 0] - xi
-            dy = corners[j, 1] - yi
-            p = dx * dy
-            if p * si > 0 or p * quad[j, 0] * quad[j, 1] > 0:
-                continue
-            if segment_free_fixed(
-                occ, xi * scale, yi * scale, corners[j, 0] * scale, corners[j, 1] * scale
-            ):
-                if n == cap:
-                    cap *= 2
-                    ei2 = np.empty(cap, dtype=np.int64)
-                    ej2 = np.empty(cap, dtype=np.int64)
-                    ei2[:n] = ei[:n]
-                    ej2[:n] = ej[:n]
-                    ei = ei2
-                    ej = ej2
-                ei[n] = i
-                ej[n] = j
-                n += 1
-    return ei[:n], ej[:n]
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _query_edges(
-    occ: np.ndarray, corners_fx: np.ndarray, quad: np.ndarray, pts: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Edges from each query point to the corners it sees (taut at the corner)."""
-    m = pts.shape[0]
-    v = corners_fx.shape[0]
-    cap = 1024
-    ei = np.empty(cap, dtype=np.int64)
-    ej = np.empty(cap, dtype=np.int64)
+    occ: np.ndarray, corners: np.ndarray, quad: np.ndarray, pt: np.ndarray, cand: np.ndarray
+) -> np.ndarray:
+    """The corners of ``cand`` that the fixed-point point ``pt`` sees (taut at the corner)."""
+    s = FIXED_SCALE
+    out = np.empty(cand.shape[0], dtype=np.int64)
     n = 0
-    for a in range(m):
-        for j in range(v):
-            dx = pts[a, 0] - corners_fx[j, 0]
-            dy = pts[a, 1] - corners_fx[j, 1]
-            if dx * dy * quad[j, 0] * quad[j, 1] > 0:
+    for m in range(cand.shape[0]):
+        j = cand[m]
+        dx = pt[0] - corners[j, 0] * s
+        dy = pt[1] - corners[j, 1] * s
+        if dx * dy * quad[j, 0] * quad[j, 1] > 0:
+            continue
+        if segment_free_fixed(occ, pt[0], pt[1], corners[j, 0] * s, corners[j, 1] * s):
+            out[n] = j
+            n += 1
+    return out[:n].copy()
+
+
+@njit(cache=True, nogil=True)
+def _dijkstra(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    weights: np.ndarray,
+    source: int,
+    targets: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dijkstra from ``source`` with a binary heap; stops once every target is settled."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    is_target = np.zeros(n, dtype=np.bool_)
+    left = 0
+    for t in targets:
+        if not is_target[t]:
+            is_target[t] = True
+            left += 1
+    heap_d = np.empty(64, dtype=np.float64)
+    heap_v = np.empty(64, dtype=np.int64)
+    size = 0
+    dist[source] = 0.0
+    heap_d[0] = 0.0
+    heap_v[0] = source
+    size = 1
+    while size > 0 and left > 0:
+        d = heap_d[0]
+        v = heap_v[0]
+        size -= 1
+        # sift the last element down from the root
+        ld = heap_d[size]
+        lv = heap_v[size]
+        pos = 0
+        while True:
+            c = 2 * pos + 1
+            if c >= size:
+                break
+            if c + 1 < size and heap_d[c + 1] < heap_d[c]:
+                c += 1
+            if heap_d[c] < ld:
+                heap_d[pos] = heap_d[c]
+                heap_v[pos] = heap_v[c]
+                pos = c
+            else:
+                break
+        heap_d[pos] = ld
+        heap_v[pos] = lv
+        if done[v]:
+            continue
+        done[v] = True
+        if is_target[v]:
+            left -= 1
+        for e in range(indptr[v], indptr[v + 1]):
+            w = indices[e]
+            nd = d + weights[e]
+            if nd < dist[w]:
+                dist[w] = nd
+                pred[w] = v
+                if size == heap_d.shape[0]:
+                    hd2 = np.empty(size * 2, dtype=np.float64)
+                    hv2 = np.empty(size * 2, dtype=np.int64)
+                    hd2[:size] = heap_d[:size]
+                    hv2[:size] = heap_v[:size]
+                    heap_d = hd2
+                    heap_v = hv2
+                pos = size
+                size += 1
+                while pos > 0:
+                    par = (pos - 1) // 2
+                    if heap_d[par] <= nd:
+                        break
+                    heap_d[pos] = heap_d[par]
+                    heap_v[pos] = heap_v[par]
+                    pos = par
+                heap_d[pos] = nd
+                heap_v[pos] = w
+    return dist, pred
+
+
+@njit(cache=True, inline="always")
+def _heap_push(
+    hd: np.ndarray, hv: np.ndarray, size: int, d: float, v: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    if size == hd.shape[0]:
+        hd2 = np.empty(size * 2, dtype=np.float64)
+        hv2 = np.empty(size * 2, dtype=np.int64)
+        hd2[:size] = hd[:size]
+        hv2[:size] = hv[:size]
+        hd = hd2
+        hv = hv2
+    pos = size
+    while pos > 0:
+        par = (pos - 1) // 2
+        if hd[par] <= d:
+            break
+        hd[pos] = hd[par]
+        hv[pos] = hv[par]
+        pos = par
+    hd[pos] = d
+    hv[pos] = v
+    return hd, hv, size + 1
+
+
+@njit(cache=True, inline="always")
+def _heap_pop(hd: np.ndarray, hv: np.ndarray, size: int) -> tuple[float, int, int]:
+    d = hd[0]
+    v = hv[0]
+    size -= 1
+    ld = hd[size]
+    lv = hv[size]
+    pos = 0
+    while True:
+        c = 2 * pos + 1
+        if c >= size:
+            break
+        if c + 1 < size and hd[c + 1] < hd[c]:
+            c += 1
+        if hd[c] < ld:
+            hd[pos] = hd[c]
+            hv[pos] = hv[c]
+            pos = c
+        else:
+            break
+    hd[pos] = ld
+    hv[pos] = lv
+    return d, v, size
+
+
+@njit(cache=True, nogil=True)
+def _astar(
+    occ: np.ndarray,
+    tables: tuple[np.ndarray, ...],
+    corners: np.ndarray,
+    quad: np.ndarray,
+    a_fx: np.ndarray,
+    b_fx: np.ndarray,
+    ell: np.ndarray,
+    max_expansions: int,
+) -> tuple[float, np.ndarray, int]:
+    """A* from point a to point b over the corners inside the ellipse ``ell[0]``.
+
+    Successors come from a clipped sweep of the corner being expanded, so only the corners
+    A* expands are ever swept.  Returns the length (``inf`` when b is not reached inside the
+    ellipse, ``nan`` when ``max_expansions`` ran out first), the path as node ids (corners;
+    -1 for a, -2 for b) and the expansions.
+    """
+    s = FIXED_SCALE
+    v = corners.shape[0]
+    start = v
+    goal = v + 1
+    bx = b_fx[0] / s
+    by = b_fx[1] / s
+    e0 = ell[0]
+    g = np.full(v + 2, np.inf)
+    pred = np.full(v + 2, -1, dtype=np.int64)
+    closed = np.zeros(v + 2, dtype=np.bool_)
+    hd = np.empty(256, dtype=np.float64)
+    hv = np.empty(256, dtype=np.int64)
+    out = np.empty((256, 2), dtype=np.int64)
+    cur = np.empty((16, 5), dtype=np.int64)
+    nxt = np.empty((16, 5), dtype=np.int64)
+    e_idx = np.zeros(1, dtype=np.int64)
+    g[start] = 0.0
+    hd, hv, size = _heap_push(hd, hv, 0, np.hypot(a_fx[0] / s - bx, a_fx[1] / s - by), start)
+    expanded = 0
+    while size > 0:
+        _, u, size = _heap_pop(hd, hv, size)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == goal:
+            break
+        expanded += 1
+        if expanded > max_expansions:
+            return np.nan, np.empty(0, dtype=np.int64), expanded
+        gu = g[u]
+        if u == start:
+            ux = a_fx[0] / s
+            uy = a_fx[1] / s
+            if segment_free_fixed(occ, a_fx[0], a_fx[1], b_fx[0], b_fx[1]):
+                d = np.hypot(bx - ux, by - uy)
+                if d < g[goal]:
+                    g[goal] = d
+                    pred[goal] = start
+                    hd, hv, size = _heap_push(hd, hv, size, d, goal)
+            for j in range(v):
+                cx = float(corners[j, 0])
+                cy = float(corners[j, 1])
+                if np.hypot(cx - e0[0], cy - e0[1]) + np.hypot(cx - e0[2], cy - e0[3]) > e0[4]:
+                    continue
+                dx = a_fx[0] - corners[j, 0] * s
+                dy = a_fx[1] - corners[j, 1] * s
+                if dx * dy * quad[j, 0] * quad[j, 1] > 0:
+                    continue
+                if segment_free_fixed(occ, a_fx[0], a_fx[1], corners[j, 0] * s, corners[j, 1] * s):
+                    d = np.hypot(cx - ux, cy - uy)
+                    if d < g[j]:
+                        g[j] = d
+                        pred[j] = start
+                        f = d + np.hypot(cx - bx, cy - by)
+                        hd, hv, size = _heap_push(hd, hv, size, f, j)
+            continue
+        ux = float(corners[u, 0])
+        uy = float(corners[u, 1])
+        dxb = b_fx[0] - corners[u, 0] * s
+        dyb = b_fx[1] - corners[u, 1] * s
+        if dxb * dyb * quad[u, 0] * quad[u, 1] <= 0:
+            if segment_free_fixed(occ, corners[u, 0] * s, corners[u, 1] * s, b_fx[0], b_fx[1]):
+                d = gu + np.hypot(bx - ux, by - uy)
+                if d < g[goal]:
+                    g[goal] = d
+                    pred[goal] = u
+                    hd, hv, size = _heap_push(hd, hv, size, d, goal)
+        out, n, cur, nxt = corner_successors(
+            occ, tables, corners, quad, u, ell, e_idx, out, cur, nxt
+        )
+        for m in range(n):
+            w = out[m, 1]
+            if closed[w]:
                 continue
-            if segment_free_fixed(occ, pts[a, 0], pts[a, 1], corners_fx[j, 0], corners_fx[j, 1]):
-                if n == cap:
-                    cap *= 2
-                    ei2 = np.empty(cap, dtype=np.int64)
-                    ej2 = np.empty(cap, dtype=np.int64)
-                    ei2[:n] = ei[:n]
-                    ej2[:n] = ej[:n]
-                    ei = ei2
-                    ej = ej2
-                ei[n] = a
-                ej[n] = j
-                n += 1
-    return ei[:n], ej[:n]
+            cx = float(corners[w, 0])
+            cy = float(corners[w, 1])
+            d = gu + np.hypot(cx - ux, cy - uy)
+            if d < g[w]:
+                g[w] = d
+                pred[w] = u
+                hd, hv, size = _heap_push(hd, hv, size, d + np.hypot(cx - bx, cy - by), w)
+    if not closed[goal]:
+        return np.inf, np.empty(0, dtype=np.int64), expanded
+    seq = [goal]
+    while seq[-1] != start:
+        seq.append(pred[seq[-1]])
+    path = np.empty(len(seq), dtype=np.int64)
+    for k in range(len(seq)):
+        node = seq[len(seq) - 1 - k]
+        path[k] = -1 if node == start else (-2 if node == goal else node)
+    return g[goal], path, expanded
+
+
+@njit(cache=True)
+def _free_components(occ: np.ndarray) -> np.ndarray:
+    """4-connected labels of the free pixels (-1 on obstacles).
+
+    Free space is connected exactly as its pixels are 4-connected: two free pixels that share
+    an edge are joined through it, and two that touch only at a corner are joined through
+    that corner only when a third free pixel beside them joins them anyway (else it is a
+    pinch point, which is not free).
+    """
+    h, w = occ.shape
+    label = np.full((h, w), -1, dtype=np.int64)
+    stack = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if occ[r0, c0] or label[r0, c0] >= 0:
+                continue
+            label[r0, c0] = n
+            top = 0
+            stack[0] = r0 * w + c0
+            top = 1
+            while top > 0:
+                top -= 1
+                r = stack[top] // w
+                c = stack[top] % w
+                for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                    rr = r + dr
+                    cc = c + dc
+                    if 0 <= rr < h and 0 <= cc < w and not occ[rr, cc] and label[rr, cc] < 0:
+                        label[rr, cc] = n
+                        stack[top] = rr * w + cc
+                        top += 1
+            n += 1
+    return label
+
+
+def _threads() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _csr(
+    n: int, src: NDArray[np.int64], dst: NDArray[np.int64], w: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Undirected CSR adjacency of ``n`` nodes from an edge list."""
+    a = np.concatenate([src, dst])
+    b = np.concatenate([dst, src])
+    ww = np.concatenate([w, w])
+    order = np.argsort(a, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+    return indptr, b[order].astype(np.int64), ww[order]
 
 
 @dataclass(frozen=True)
@@ -125,84 +408,382 @@ class ShortestPaths:
     Attributes:
         points: ``(M, 2)`` the query points (after fixed-point rounding).
         lengths: ``(M, M)`` path lengths in pixels; ``inf`` where unreachable.
+        method: ``"graph"`` (the whole visibility graph) or ``"ellipses"`` (see the module).
     """
 
     points: NDArray[np.float64]
     lengths: NDArray[np.float64]
-    _nodes: NDArray[np.float64]
-    _pred: NDArray[np.int32]
+    method: str
+    _paths: dict[tuple[int, int], NDArray[np.float64]] = field(repr=False)
 
     def path(self, i: int, j: int) -> NDArray[np.float64]:
         """``(N, 2)`` polyline from point ``i`` to point ``j`` (empty when unreachable)."""
+        if i == j:
+            return self.points[[i]].copy()
         if not np.isfinite(self.lengths[i, j]):
             return np.empty((0, 2))
-        m = len(self.points)
-        v = len(self._nodes) - m
-        target = v + j
-        seq = [target]
-        node = target
-        while node != v + i:
-            node = int(self._pred[i, node])
-            if node < 0:  # pragma: no cover - guarded by the finiteness check above
-                return np.empty((0, 2))
-            seq.append(node)
-        return self._nodes[seq[::-1]].copy()
+        if (i, j) in self._paths:
+            return self._paths[(i, j)].copy()
+        return self._paths[(j, i)][::-1].copy()
+
+
+class _Clock:
+    """Deadline checks and a progress line every few seconds."""
+
+    EVERY = 2.0
+
+    def __init__(self, progress: Progress | None, time_limit: float | None) -> None:
+        self.t0 = time.perf_counter()
+        self.progress = progress
+        self.deadline = None if time_limit is None else self.t0 + time_limit
+        self.time_limit = time_limit
+        self.last = self.t0
+
+    def tick(self, what: str) -> None:
+        now = time.perf_counter()
+        if self.deadline is not None and now > self.deadline:
+            raise OracleTimeLimit(
+                f"the exact oracle ran past its time limit of {self.time_limit:g} s ({what})"
+            )
+        if self.progress is not None and now - self.last >= self.EVERY:
+            self.last = now
+            self.progress(f"oracle: {what} ({now - self.t0:.0f} s)")
 
 
 @dataclass(frozen=True)
 class VisibilityGraph:
-    """The corner visibility graph of one map (build once, query many times)."""
+    """The corners of one map and their exact visibility (build once, query many times)."""
 
     occupied: NDArray[np.bool_]
     corners: NDArray[np.int64]
     quadrant: NDArray[np.int64]
-    edge_i: NDArray[np.int64]
-    edge_j: NDArray[np.int64]
-    edge_w: NDArray[np.float64]
+    _cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def build(cls, occupied: NDArray[np.bool_]) -> VisibilityGraph:
+        """The map's convex corners; edges are computed when a query needs them."""
         occ = np.ascontiguousarray(occupied, dtype=np.bool_)
         corners, quad = convex_corners(occ)
-        ei, ej = _corner_edges(occ, corners, quad, FIXED_SCALE)
-        d = corners[ej] - corners[ei]
-        w = np.hypot(d[:, 0], d[:, 1]).astype(np.float64)
-        return cls(occ, corners, quad, ei, ej, w)
+        return cls(occ, corners, quad)
 
     @property
     def n_corners(self) -> int:
         return len(self.corners)
 
-    def shortest_paths(self, points: ArrayLike) -> ShortestPaths:
+    def _tables(self) -> tuple[np.ndarray, ...]:
+        tables = self._cache.get("tables")
+        if tables is None:
+            tables = build_tables(self.occupied, self.corners)
+            self._cache["tables"] = tables
+        return tables  # type: ignore[return-value]
+
+    def _sweep(
+        self,
+        order: NDArray[np.int64],
+        ell: NDArray[np.float64],
+        ptr: NDArray[np.int64],
+        idx: NDArray[np.int64],
+        clock: _Clock,
+        what: str,
+    ) -> NDArray[np.int64]:
+        """Corner edges from the corners ``order`` (clipped per ``ptr``/``idx``), threaded."""
+        tables = self._tables()
+        n = len(order)
+        if n == 0:
+            return np.empty((0, 2), dtype=np.int64)
+        n_chunks = min(256, max(1, n // 64))
+        bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
+        # interleave so that every chunk gets corners from everywhere (balanced work)
+        perm = np.concatenate([np.arange(c, n, n_chunks) for c in range(n_chunks)])
+        order_p = order[perm]
+        counts = np.diff(ptr)[perm]
+        ptr_p = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=ptr_p[1:])
+        idx_p = (
+            np.concatenate([idx[ptr[k] : ptr[k + 1]] for k in perm])
+            if len(idx)
+            else np.empty(0, dtype=np.int64)
+        )
+
+        def run(c: int) -> NDArray[np.int64]:
+            a, b = bounds[c], bounds[c + 1]
+            return corner_edges_sweep(
+                self.occupied,
+                tables,
+                self.corners,
+                self.quadrant,
+                order_p[a:b],
+                ell,
+                ptr_p[a : b + 1] - ptr_p[a],
+                idx_p[ptr_p[a] : ptr_p[b]],
+            )
+
+        parts: list[NDArray[np.int64]] = []
+        done = 0
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            futures = [pool.submit(run, c) for c in range(n_chunks)]
+            try:
+                for c, fut in enumerate(futures):
+                    while True:
+                        try:
+                            parts.append(fut.result(timeout=0.5))
+                            break
+                        except TimeoutError:
+                            clock.tick(f"{what}: {done:,} of {n:,} corners")
+                    done = int(bounds[c + 1])
+                    clock.tick(f"{what}: {done:,} of {n:,} corners")
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+        return np.concatenate(parts)
+
+    def edges(
+        self, *, progress: Progress | None = None, time_limit: float | None = None
+    ) -> NDArray[np.int64]:
+        """Every taut visible corner pair ``(i, j)``, ``i < j`` (the whole graph; cached)."""
+        edges = self._cache.get("edges")
+        if edges is None:
+            clock = _Clock(progress, time_limit)
+            v = self.n_corners
+            edges = self._sweep(
+                np.arange(v, dtype=np.int64),
+                np.zeros((0, 5)),
+                np.zeros(v + 1, dtype=np.int64),
+                np.zeros(0, dtype=np.int64),
+                clock,
+                "visibility graph",
+            )
+            self._cache["edges"] = edges
+        return edges  # type: ignore[return-value]
+
+    def shortest_paths(
+        self,
+        points: ArrayLike,
+        *,
+        progress: Progress | None = None,
+        time_limit: float | None = None,
+    ) -> ShortestPaths:
         """Exact shortest paths between every pair of ``(M, 2)`` points.
 
         Points must be free (see :func:`sandreg.geometry.segments.point_free`); a point in an
         obstacle simply sees nothing and gets infinite distances.
+
+        Args:
+            points: the query points.
+            progress: receives a line every few seconds while a long search runs.
+            time_limit: seconds; past it, :class:`OracleTimeLimit` is raised.
         """
+        clock = _Clock(progress, time_limit)
         pts_fx = to_fixed(np.asarray(points, dtype=np.float64).reshape(-1, 2))
         m = len(pts_fx)
-        v = self.n_corners
-        corners_fx = self.corners * FIXED_SCALE
-        qa, qj = _query_edges(self.occupied, corners_fx, self.quadrant, pts_fx)
-        # direct point-point visibility
-        ia, ib = np.triu_indices(m, k=1)
-        direct = segments_free_fixed(self.occupied, pts_fx[ia], pts_fx[ib]).astype(bool)
-        nodes = np.vstack([self.corners.astype(np.float64), pts_fx / FIXED_SCALE])
-        src = np.concatenate([self.edge_i, v + qa, v + ia[direct]])
-        dst = np.concatenate([self.edge_j, qj, v + ib[direct]])
-        dvec = nodes[dst] - nodes[src]
-        w = np.hypot(dvec[:, 0], dvec[:, 1])
-        # zero-length edges (a query point on a corner) must survive the sparse format
-        w = np.maximum(w, 1e-300)
-        n = v + m
-        graph = coo_matrix((w, (src, dst)), shape=(n, n)).tocsr()
-        dist, pred = dijkstra(
-            graph, directed=False, indices=np.arange(v, v + m), return_predecessors=True
-        )
-        lengths = dist[:, v:]
-        lengths = np.where(lengths < 1e-200, 0.0, lengths)
+        lengths = np.full((m, m), np.inf)
         np.fill_diagonal(lengths, 0.0)
-        return ShortestPaths(nodes[v:].copy(), lengths, nodes, pred)
+        paths: dict[tuple[int, int], NDArray[np.float64]] = {}
+        pairs = [(a, b) for a in range(m) for b in range(a + 1, m)]
+        method = "graph" if self._whole_graph_pays() else "a-star"
+        if pairs and method == "graph":
+            edges = self.edges(progress=progress, time_limit=_left(clock))
+            every = np.arange(self.n_corners, dtype=np.int64)
+            self._solve(pts_fx, pairs, edges, [every] * m, lengths, paths, clock)
+        elif pairs and self._astar_pairs(pts_fx, pairs, lengths, paths, clock):
+            method = "a-star+graph"
+        lengths = np.minimum(lengths, lengths.T)
+        return ShortestPaths(pts_fx / FIXED_SCALE, lengths, method, paths)
+
+    def component(self, point_fx: NDArray[np.int64]) -> int:
+        """The free-space component of a fixed-point point (-1 when it touches no free pixel)."""
+        label = self._cache.get("components")
+        if label is None:
+            label = _free_components(self.occupied)
+            self._cache["components"] = label
+        assert isinstance(label, np.ndarray)
+        h, w = self.occupied.shape
+        x, y = int(point_fx[0]), int(point_fx[1])
+        cols = {x // FIXED_SCALE, (x - 1) // FIXED_SCALE}
+        rows = {y // FIXED_SCALE, (y - 1) // FIXED_SCALE}
+        for r in sorted(rows):
+            for c in sorted(cols):
+                if 0 <= r < h and 0 <= c < w and label[r, c] >= 0:
+                    return int(label[r, c])
+        return -1
+
+    def _whole_graph_pays(self) -> bool:
+        """Whole graph when it is built, small, or estimated (on a sample) to take < 1 s."""
+        if "edges" in self._cache or self.n_corners <= FULL_GRAPH_CORNERS:
+            return True
+        if "graph_seconds" not in self._cache:
+            rng = np.random.default_rng(0)
+            n = min(256, self.n_corners)
+            sample = np.sort(rng.choice(self.n_corners, n, replace=False)).astype(np.int64)
+            tables = self._tables()
+            no_clip = (np.zeros((0, 5)), np.zeros(n + 1, dtype=np.int64), np.zeros(0, np.int64))
+            args = (self.occupied, tables, self.corners, self.quadrant)
+            corner_edges_sweep(*args, sample[:1], no_clip[0], no_clip[1][:2], no_clip[2])
+            t0 = time.perf_counter()
+            corner_edges_sweep(*args, sample, *no_clip)
+            per_corner = (time.perf_counter() - t0) / n
+            self._cache["graph_seconds"] = per_corner * self.n_corners / _threads()
+        return float(self._cache["graph_seconds"]) < GRAPH_SECONDS  # type: ignore[arg-type]
+
+    def _astar_pairs(
+        self,
+        pts_fx: NDArray[np.int64],
+        pairs: list[tuple[int, int]],
+        lengths: NDArray[np.float64],
+        paths: dict[tuple[int, int], NDArray[np.float64]],
+        clock: _Clock,
+    ) -> int:
+        """One A* per pair, inside ellipses that grow until the answer is proven exact.
+
+        Pairs with long detours (or when the A* time budget is spent) go to the whole graph;
+        returns how many did.
+        """
+        tables = self._tables()
+        nodes = self.corners.astype(np.float64)
+
+        comp = [self.component(p) for p in pts_fx]
+        estimate = float(self._cache.get("graph_seconds", 0.0))  # type: ignore[arg-type]
+        budget = max(ASTAR_SECONDS, 1.5 * estimate)
+        give_up = time.perf_counter() + budget
+        empty = np.empty(0, dtype=np.int64)
+
+        def solve(pair: tuple[int, int]) -> tuple[float, NDArray[np.int64]]:
+            """The exact length and path, or ``nan`` to hand the pair to the whole graph."""
+            a, b = pair
+            pa, pb = pts_fx[a], pts_fx[b]
+            if comp[a] < 0 or comp[a] != comp[b]:
+                return np.inf, empty  # different free components
+            straight = float(np.hypot(*(pb - pa))) / FIXED_SCALE
+            slack = 1.0 + 1e-3 * straight
+            cap = ASTAR_SLACK[0] * straight + ASTAR_SLACK[1]
+            while time.perf_counter() < give_up:
+                bound = straight + slack
+                ell = np.array([[*(pa / FIXED_SCALE), *(pb / FIXED_SCALE), bound]])
+                length, seq, _ = _astar(
+                    self.occupied,
+                    tables,
+                    self.corners,
+                    self.quadrant,
+                    pa,
+                    pb,
+                    ell,
+                    ASTAR_EXPANSIONS,
+                )
+                if length <= bound:
+                    return length, seq  # every shorter path lies in this ellipse
+                if np.isnan(length):
+                    break
+                if np.isfinite(length):
+                    slack = length * (1 + 1e-12) - straight  # a real path: the last round
+                else:
+                    slack *= 16.0
+                if slack > cap:
+                    break
+            return np.nan, empty
+
+        hard: list[tuple[int, int]] = []
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            futures = {pool.submit(solve, pair): pair for pair in pairs}
+            try:
+                for k, (fut, (a, b)) in enumerate(futures.items()):
+                    while True:
+                        try:
+                            length, seq = fut.result(timeout=0.5)
+                            break
+                        except TimeoutError:
+                            clock.tick(f"goal pairs: {k:,} of {len(pairs):,} done")
+                    if np.isnan(length):
+                        hard.append((a, b))
+                        continue
+                    lengths[a, b] = length
+                    if np.isfinite(length):
+                        pts = [
+                            pts_fx[a] / FIXED_SCALE
+                            if n == -1
+                            else (pts_fx[b] / FIXED_SCALE if n == -2 else nodes[n])
+                            for n in seq
+                        ]
+                        paths[(a, b)] = np.array(pts)
+                    clock.tick(f"goal pairs: {k + 1:,} of {len(pairs):,} done")
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+        if hard:
+            clock.tick(f"{len(hard)} goal pairs with long detours: the whole graph")
+            edges = self.edges(progress=clock.progress, time_limit=_left(clock))
+            every = np.arange(self.n_corners, dtype=np.int64)
+            self._solve(pts_fx, hard, edges, [every] * len(pts_fx), lengths, paths, clock)
+        return len(hard)
+
+    def _solve(
+        self,
+        pts_fx: NDArray[np.int64],
+        pairs: list[tuple[int, int]],
+        corner_edges: NDArray[np.int64],
+        candidates: list[NDArray[np.int64]],
+        lengths: NDArray[np.float64],
+        paths: dict[tuple[int, int], NDArray[np.float64]],
+        clock: _Clock,
+    ) -> None:
+        """Dijkstra over corners + points; fills ``lengths``/``paths`` for ``pairs``."""
+        v = self.n_corners
+        m = len(pts_fx)
+        nodes = np.vstack([self.corners.astype(np.float64), pts_fx / FIXED_SCALE])
+        src = [corner_edges[:, 0]]
+        dst = [corner_edges[:, 1]]
+        for a in range(m):
+            seen = _query_edges(
+                self.occupied, self.corners, self.quadrant, pts_fx[a], candidates[a]
+            )
+            src.append(np.full(len(seen), v + a, dtype=np.int64))
+            dst.append(seen)
+        for a, b in pairs:
+            if segment_free_fixed(self.occupied, *pts_fx[a], *pts_fx[b]):
+                src.append(np.array([v + a], dtype=np.int64))
+                dst.append(np.array([v + b], dtype=np.int64))
+        s = np.concatenate(src)
+        d = np.concatenate(dst)
+        w = np.hypot(*(nodes[d] - nodes[s]).T)
+        indptr, indices, weights = _csr(v + m, s, d, w)
+        by_source: dict[int, list[int]] = {}
+        for a, b in pairs:
+            by_source.setdefault(a, []).append(b)
+
+        def run(a: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+            targets = np.array(by_source[a], dtype=np.int64) + v
+            return _dijkstra(indptr, indices, weights, v + a, targets)
+
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            results = pool.map(run, list(by_source))
+            for a, (dist, pred) in zip(list(by_source), results, strict=True):
+                clock.tick(f"shortest paths from goal {a}")
+                self._collect(a, by_source[a], dist, pred, nodes, lengths, paths)
+
+    @staticmethod
+    def _collect(
+        a: int,
+        targets: list[int],
+        dist: NDArray[np.float64],
+        pred: NDArray[np.int64],
+        nodes: NDArray[np.float64],
+        lengths: NDArray[np.float64],
+        paths: dict[tuple[int, int], NDArray[np.float64]],
+    ) -> None:
+        """Lengths and paths from goal ``a`` out of one Dijkstra's ``dist``/``pred``."""
+        v = len(nodes) - len(lengths)
+        for b in targets:
+            lengths[a, b] = dist[v + b]
+            if np.isfinite(dist[v + b]):
+                seq = [v + b]
+                while seq[-1] != v + a:
+                    seq.append(int(pred[seq[-1]]))
+                paths[(a, b)] = nodes[seq[::-1]]
+
+
+def _left(clock: _Clock) -> float | None:
+    if clock.deadline is None:
+        return None
+    return max(0.0, clock.deadline - time.perf_counter())
 
 
 def shortest_paths(occupied: NDArray[np.bool_], points: ArrayLike) -> ShortestPaths:
