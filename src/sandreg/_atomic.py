@@ -58,3 +58,58 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     """Open a temporary file for writing that replaces ``path`` only when closed cleanly."""
     with atomic_path(path) as tmp, open(tmp, mode) as fh:
         yield fh
+
+
+def fsync_file(path: str | os.PathLike[str]) -> None:
+    """Flush a written file's data to the disk."""
+    with open(path, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def fsync_dir(path: str | os.PathLike[str]) -> None:
+    """Flush a folder's entries (renames, creations) to the disk, where the OS allows."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. Windows cannot open folders
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - some file systems refuse fsync on folders
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while the block runs (a short critical section, such as
+    a series of renames) and act on them after it, as their handlers then in place would.
+
+    The Python-level handlers are swapped (a signal mask would not do: the kernel delivers
+    a process-directed signal to any thread that does not block it, torch's included).
+    Outside the main thread, where handlers cannot be set, the block runs as it is."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        held.append(signum)
+
+    wanted = [signal.SIGINT, signal.SIGTERM]
+    old: dict[int, Any] = {}
+    for sig in wanted:
+        handler = signal.getsignal(sig)
+        if handler is signal.SIG_IGN or handler is None:
+            continue
+        old[sig] = signal.signal(sig, hold)
+    try:
+        yield
+    finally:
+        for signum, previous in old.items():
+            signal.signal(signum, previous)
+        for signum in dict.fromkeys(held):
+            signal.raise_signal(signum)

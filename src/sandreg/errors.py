@@ -36,3 +36,8 @@ class OutputError(SandregError):
 
 class OptionError(SandregError, ValueError):
     """A bad option name or value (a planner option, a command-line flag)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by the command line's SIGTERM handler, so that ``finally`` blocks run (temporary
+    files are removed, workers stopped) as on Ctrl-C; the command then exits with 143."""

@@ -6,13 +6,14 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from sandreg import __version__
-from sandreg.errors import SandregError
+from sandreg.errors import SandregError, Terminated
 
 # sub-command name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``
 COMMANDS = {
@@ -27,6 +28,7 @@ COMMANDS = {
 
 EXIT_USAGE = 2
 EXIT_BUG = 3
+EXIT_TERMINATED = 128 + signal.SIGTERM
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,7 +79,34 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _install_sigterm_handler() -> Any:
+    """SIGTERM (``kill``, a scheduler stopping a job) unwinds like Ctrl-C: ``finally`` blocks
+    remove temporary files and stop workers.  Where SIGTERM is ignored (``nohup``) it stays
+    ignored.  Returns the handler it replaced (None when it left it)."""
+    try:
+        old = signal.getsignal(signal.SIGTERM)
+        if old == signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, _on_sigterm)
+            return old
+    except ValueError:  # pragma: no cover - not the main thread (main() called from a thread)
+        pass
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    old = _install_sigterm_handler()
+    try:
+        return _main(argv)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(
@@ -90,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SandregError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

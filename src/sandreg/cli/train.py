@@ -24,10 +24,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="checkpoints and metrics.csv (default runs/train)",
     )
-    p.add_argument("--preset", default="compact", help="model size: compact (default) or paper")
-    p.add_argument("--epochs", type=positive_int, default=15)
-    p.add_argument("--batch-size", type=positive_int, default=16)
-    p.add_argument("--lr", type=positive_float, default=3e-4)
+    # The settings default to None here: a fresh run fills in TrainConfig's defaults, a
+    # --resume the values recorded in last.pt (an option given that differs is refused).
+    p.add_argument("--preset", default=None, help="model size: compact (default) or paper")
+    p.add_argument("--epochs", type=positive_int, default=None, help="(default 15)")
+    p.add_argument("--batch-size", type=positive_int, default=None, help="(default 16)")
+    p.add_argument("--lr", type=positive_float, default=None, help="(default 3e-4)")
     p.add_argument(
         "--alphas",
         default=None,
@@ -37,22 +39,39 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--seed",
         type=bounded(int, "an integer from 0 to 2**32 - 1", low=0, high=2**32 - 1),
-        default=0,
+        default=None,
+        help="(default 0)",
     )
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--device", default=None, help="cpu (default) or cuda")
     p.add_argument(
         "--precision",
         choices=("auto", "bf16", "fp32"),
-        default="auto",
-        help="auto: bf16 autocast on CUDA or a CPU with native bf16, else fp32",
+        default=None,
+        help="auto (default): bf16 autocast on CUDA or a CPU with native bf16, else fp32",
     )
-    p.add_argument("--no-augment", action="store_true", help="no flips/rotations")
+    p.add_argument(
+        "--no-augment",
+        action="store_const",
+        const=False,
+        dest="augment",
+        default=None,
+        help="no flips/rotations",
+    )
     p.add_argument("--max-train", type=positive_int, default=None, help="cap training samples")
     p.add_argument(
-        "--max-val", type=positive_int, default=2000, help="validation samples per epoch"
+        "--max-val",
+        type=positive_int,
+        default=None,
+        help="validation samples per epoch (default 2000)",
     )
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUT/last.pt with its recorded settings (the options left out "
+        "keep their recorded values; --epochs, --device and --threads may change; any other "
+        "option that differs is refused)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -63,33 +82,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sandreg.models.loss import DEFAULT_ALPHAS
-    from sandreg.train.loop import TrainConfig, train
+    from sandreg.train.loop import TrainConfig, recorded_config, train
 
     logging.getLogger("sandreg").setLevel(logging.INFO)
-    alphas = DEFAULT_ALPHAS
+    given: dict[str, object] = {
+        k: getattr(args, k)
+        for k in (
+            "preset",
+            "epochs",
+            "batch_size",
+            "lr",
+            "seed",
+            "device",
+            "precision",
+            "augment",
+            "max_train",
+            "max_val",
+            "threads",
+        )
+        if getattr(args, k) is not None
+    }
     if args.alphas:
         vals = tuple(float(v) for v in args.alphas.split(","))
         if len(vals) != 3:
             raise SystemExit("--alphas needs three comma-separated numbers")
-        alphas = (vals[0], vals[1], vals[2])
-    cfg = TrainConfig(
-        data=args.data,
-        out=args.out,
-        preset=args.preset,
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        alphas=alphas,
-        seed=args.seed,
-        device=args.device,
-        precision=args.precision,
-        augment=not args.no_augment,
-        max_train=args.max_train,
-        max_val=args.max_val,
-        threads=args.threads,
-        model_overrides=_overrides(args.set),
-    )
+        given["alphas"] = (vals[0], vals[1], vals[2])
+    if args.set:
+        given["model_overrides"] = _overrides(args.set)
+    recorded = recorded_config(args.out) if args.resume else None
+    base = TrainConfig.from_dict(recorded).to_dict() if recorded else {}
+    base.update(given, data=args.data, out=args.out)
+    cfg = TrainConfig.from_dict(base)
     final = train(cfg, resume=args.resume)
     if final:
         print("final " + "  ".join(f"{k} {v:.4g}" for k, v in final.items()))

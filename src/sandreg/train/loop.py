@@ -4,18 +4,26 @@ Adam; ``CosineAnnealingWarmRestarts(T_0=1, T_mult=2)`` from lr 3e-4, stepped by 
 epoch; a checkpoint every epoch (``last.pt``) and the best on validation (``best.pt``);
 ``metrics.csv`` (and TensorBoard when installed); resumable; DistributedDataParallel under
 ``torchrun`` (gloo on CPU, NCCL on CUDA).
+
+The three files of an epoch are committed together (:mod:`sandreg.train.commit`): after a
+kill at any instant, the next run (``--resume`` or not) first completes or discards the
+interrupted commit, so ``metrics.csv`` has exactly the epochs of ``last.pt`` and ``best.pt``
+is the best of them.  ``--resume`` continues with the recorded settings and refuses, naming
+the option, a changed setting that would alter the training (:data:`FIXED_ON_RESUME`).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import logging
 import math
 import os
 import random
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,9 +34,16 @@ import torch.distributed as dist
 
 from sandreg.data.store import Dataset
 from sandreg.errors import SandregError
-from sandreg.models.checkpoint import read_checkpoint, save_checkpoint
+from sandreg.models.checkpoint import (
+    check_state_fits,
+    checkpoint_doc,
+    model_config_of,
+    read_checkpoint,
+    write_checkpoint_file,
+)
 from sandreg.models.loss import DEFAULT_ALPHAS, geometric_loss
-from sandreg.models.sreg import SRegConfig, SRegNet, preset
+from sandreg.models.sreg import SRegNet, preset
+from sandreg.train.commit import commit, recover
 from sandreg.train.data import PairTensors
 from sandreg.train.precision import autocast, resolve_precision
 
@@ -63,6 +78,93 @@ class TrainConfig:
         d = dataclasses.asdict(self)
         d["alphas"] = list(self.alphas)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if "alphas" in kw:
+            kw["alphas"] = tuple(float(a) for a in kw["alphas"])
+        if "data" in kw:
+            kw["data"] = list(kw["data"])
+        if "model_overrides" in kw:
+            kw["model_overrides"] = {
+                k: tuple(v) if isinstance(v, list) else v
+                for k, v in dict(kw["model_overrides"]).items()
+            }
+        return cls(**kw)
+
+
+# settings that change what a resumed run computes: --resume refuses a different value
+# (epochs, device, threads and the data folders' paths may change; the data's checksums
+# and the model configuration are checked separately)
+FIXED_ON_RESUME = {
+    "preset": "--preset",
+    "batch_size": "--batch-size",
+    "lr": "--lr",
+    "alphas": "--alphas",
+    "seed": "--seed",
+    "precision": "--precision",
+    "augment": "--no-augment",
+    "max_train": "--max-train",
+    "max_val": "--max-val",
+}
+
+
+def recorded_config(out: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The training settings recorded in ``out/last.pt`` (None when there is no checkpoint
+    or it records none)."""
+    last = Path(out) / "last.pt"
+    if not last.is_file():
+        return None
+    recorded = read_checkpoint(last).get("train_config")
+    return dict(recorded) if isinstance(recorded, dict) else None
+
+
+def _check_settings(cfg: TrainConfig, recorded: dict[str, Any], last: Path) -> None:
+    now = cfg.to_dict()
+    changed = []
+    for key, option in FIXED_ON_RESUME.items():
+        if key not in recorded:
+            continue
+        old, new = recorded[key], now[key]
+        if key == "alphas":
+            old = [float(a) for a in old]
+        if old != new:
+            if key == "augment":
+                changed.append(f"{option} (recorded: augment {old}, now {new})")
+            else:
+                changed.append(f"{option} {new} (recorded: {old})")
+    if changed:
+        raise TrainError(
+            f"--resume: {', '.join(changed)} differs from the run in {last}; resume with "
+            "the recorded value (or leave the option out), or train into a new --out"
+        )
+
+
+def _metric_rows(path: Path, upto: int) -> list[dict[str, Any]]:
+    """The rows of epochs 1..upto of an existing metrics.csv (runs from before the history
+    was kept in the checkpoint)."""
+    if not path.is_file():
+        return []
+    rows: list[dict[str, Any]] = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            try:
+                epoch = int(r["epoch"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            if epoch <= upto and epoch == len(rows) + 1:
+                rows.append({k: (epoch if k == "epoch" else float(v)) for k, v in r.items()})
+    return rows
+
+
+def _write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as fh:
+        if rows:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
 
 
 def _subset(idx: np.ndarray, cap: int | None, seed: int) -> np.ndarray:
@@ -173,22 +275,51 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
     model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(opt, T_0=1, T_mult=2)
-    start_epoch, best = 0, math.inf
+    start_epoch, best, best_epoch = 0, math.inf, 0
+    history: list[dict[str, Any]] = []
     last = out / "last.pt"
+    if rank == 0:
+        recover(out)  # complete or discard an epoch commit that a kill interrupted
+    if world > 1:
+        dist.barrier()
     if resume:
         if not last.is_file():
             raise TrainError(f"--resume: no checkpoint {last}")
         doc = read_checkpoint(last)
+        missing = [
+            k
+            for k in ("optimizer", "scheduler", "epoch", "best_val", "rng", "data_checksum")
+            if k not in doc
+        ]
+        if missing:
+            raise TrainError(
+                f"--resume: {last} is not a training checkpoint (it lacks {', '.join(missing)})"
+            )
+        if isinstance(doc.get("train_config"), dict):
+            _check_settings(cfg, doc["train_config"], last)
         if doc.get("data_checksum") != checksums:
             raise TrainError(f"--resume: {last} was trained on other data (checksums differ)")
-        if SRegConfig.from_dict(doc["config"]) != model_cfg:
+        if model_config_of(doc, last) != model_cfg:
             raise TrainError(f"--resume: {last} holds a different model configuration")
+        check_state_fits(model, doc["state_dict"], last)
         model.load_state_dict(doc["state_dict"])
-        opt.load_state_dict(doc["optimizer"])
-        sched.load_state_dict(doc["scheduler"])
-        start_epoch, best = int(doc["epoch"]), float(doc["best_val"])
-        torch.set_rng_state(doc["rng"]["torch"])
+        try:
+            opt.load_state_dict(doc["optimizer"])
+            sched.load_state_dict(doc["scheduler"])
+            torch.set_rng_state(doc["rng"]["torch"])
+            start_epoch, best = int(doc["epoch"]), float(doc["best_val"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
+            raise TrainError(f"--resume: {last} holds a broken training state ({first})") from None
+        best_epoch = int(doc.get("best_epoch", 0))
+        history = list(doc["history"]) if "history" in doc else []
+        if len(history) != start_epoch:  # a run from before the history was kept
+            history = _metric_rows(out / "metrics.csv", start_epoch)
+        if rank == 0 and not (out / "best.pt").is_file() and start_epoch > 0:
+            log.warning("%s is missing; it is written again when validation improves", out)
         log.info("resumed from %s at epoch %d", last, start_epoch)
+        if start_epoch >= cfg.epochs:
+            log.warning("%s is at epoch %d of %d: nothing to train", last, start_epoch, cfg.epochs)
     net: torch.nn.Module = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model)
@@ -201,7 +332,6 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             writer = SummaryWriter(str(out / "tensorboard"))
         except Exception:  # tensorboard not installed
             writer = None
-    metrics_path = out / "metrics.csv"
     final: dict[str, Any] = {}
     for epoch in range(start_epoch, cfg.epochs):
         t0 = time.perf_counter()
@@ -254,25 +384,29 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             }
             improved = val["val_total"] < best
             best = min(best, val["val_total"])
-            extra = {
-                "optimizer": opt.state_dict(),
-                "scheduler": sched.state_dict(),
-                "epoch": epoch + 1,
-                "best_val": best,
-                "metrics": row,
-                "rng": {"torch": torch.get_rng_state(), "numpy_seed": [cfg.seed, epoch + 1]},
-                "data_checksum": checksums,
-                "train_config": cfg.to_dict(),
-            }
-            save_checkpoint(last, model, **extra)
             if improved:
-                save_checkpoint(out / "best.pt", model, **extra)
-            new = not metrics_path.exists() or epoch == 0
-            with open(metrics_path, "w" if new else "a", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=list(row))
-                if new:
-                    w.writeheader()
-                w.writerow(row)
+                best_epoch = epoch + 1
+            history.append(row)
+            doc = checkpoint_doc(
+                model,
+                optimizer=opt.state_dict(),
+                scheduler=sched.state_dict(),
+                epoch=epoch + 1,
+                best_val=best,
+                best_epoch=best_epoch,
+                metrics=row,
+                history=list(history),
+                rng={"torch": torch.get_rng_state(), "numpy_seed": [cfg.seed, epoch + 1]},
+                data_checksum=checksums,
+                train_config=cfg.to_dict(),
+            )
+            writers: dict[str, Callable[[Path], object]] = {
+                "last.pt": functools.partial(write_checkpoint_file, doc=doc),
+                "metrics.csv": functools.partial(_write_metrics, rows=history),
+            }
+            if improved:
+                writers["best.pt"] = functools.partial(write_checkpoint_file, doc=doc)
+            commit(out, writers, epoch=epoch + 1)
             if writer is not None:
                 for k, v in row.items():
                     writer.add_scalar(k, v, epoch + 1)
