@@ -5,11 +5,15 @@ from __future__ import annotations
 import collections
 import logging
 import os
+import signal
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from sandreg._atomic import signals_deferred
+from sandreg._killpoint import kill_point
+from sandreg.data._reaper import start_reaper
 from sandreg.data.cemp import CempSplit, UnreachableCase
 from sandreg.data.generate import GENERATOR_VERSION, GeneratorConfig, make_sample
 from sandreg.data.sample import DEFAULT_BAND_PX, Sample
@@ -59,20 +63,28 @@ def _process_executor(
         futures = [pool.submit(fn, t) for t in tasks]
         for f in as_completed(futures):
             yield f.result()
-    except BaseException:  # Ctrl-C, an error, or the caller stopped: stop the workers now
-        for proc in list(getattr(pool, "_processes", {}).values()):
+    except BaseException:  # Ctrl-C, SIGTERM, an error, or the caller stopped: stop them now
+        procs = list(getattr(pool, "_processes", {}).values())
+        for proc in procs:
             proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:  # gone before the caller removes their temporary files
+            proc.join(2.0)
+            if proc.is_alive():  # pragma: no cover - SIGTERM is not caught in workers
+                proc.kill()
+                proc.join(1.0)
         raise
     pool.shutdown(wait=True)
 
 
 def _worker_init() -> None:
-    """In each worker: die with the parent (Linux), and leave Ctrl-C to the parent, which
-    stops the workers itself (finished shards are on disk; a resume rebuilds the rest)."""
+    """In each worker: die with the parent (Linux), leave Ctrl-C to the parent, which stops
+    the workers itself (finished shards are on disk; a resume rebuilds the rest), and die at
+    once on SIGTERM (the parent's handler, inherited by a forked worker, is reset)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         import ctypes
 
@@ -90,23 +102,46 @@ def _ray_executor(
     except ImportError:
         raise DataError("--executor ray needs Ray: pip install 'sandreg[cluster]'") from None
     started = False
-    if not ray.is_initialized():
-        # Joins the cluster named by RAY_ADDRESS when set, else starts a one-node local one.
-        ray.init(
-            num_cpus=None if os.environ.get("RAY_ADDRESS") else workers,
-            include_dashboard=False,
-            log_to_driver=False,
-        )
-        started = True
+    reaper = None
     try:
+        if not ray.is_initialized():
+            # Joins the cluster named by RAY_ADDRESS when set, else starts a one-node local
+            # one, whose processes the reaper kills when this process ends in any way (Ray
+            # leaves its agents running after a killed driver).
+            local = not os.environ.get("RAY_ADDRESS")
+            if local:
+                reaper = start_reaper()
+            handler = _sigterm_handler()
+            ray.init(
+                num_cpus=workers if local else None,
+                include_dashboard=False,
+                log_to_driver=False,
+            )
+            started = True
+            if handler is not None:  # ray.init installs its own (sys.exit(15))
+                signal.signal(signal.SIGTERM, handler)
         remote = ray.remote(fn)
         pending = [remote.remote(t) for t in tasks]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
     finally:
-        if started:
-            ray.shutdown()
+        try:
+            if started:
+                ray.shutdown()
+        finally:
+            if reaper is not None:
+                reaper.stop()
+
+
+def _sigterm_handler() -> Any:
+    """The SIGTERM handler in place, None where it cannot be read or set (not the main
+    thread)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.getsignal(signal.SIGTERM)
 
 
 def _samples_of(
@@ -138,6 +173,7 @@ def build_shard(task: Task) -> ShardResult:
         span=(first, count),
         skipped=[d["case"] for d in skipped],
     )
+    kill_point("shard-written", i)
     fams = dict(collections.Counter(s.family for s in samples))
     return i, digest, len(samples), fams, skipped
 
@@ -221,6 +257,55 @@ def export_cemp(
     return _build(Path(out), "cemp", params, spec, -1, n, shard_size, executor, workers, progress)
 
 
+def _remove_temporaries(root: Path) -> None:
+    for stale in root.glob(".shard-*"):
+        stale.unlink(missing_ok=True)
+    for stale in root.glob(".manifest.json.*"):
+        stale.unlink(missing_ok=True)
+
+
+def _recorded_shards(manifest: dict[str, Any]) -> dict[int, str]:
+    """The shard checksums an earlier run recorded: all of them in a complete manifest,
+    those finished so far in an incomplete one."""
+    out: dict[int, str] = {}
+    try:
+        if manifest.get("status") == "complete":
+            for info in manifest.get("shards", []):
+                out[int(str(info["file"])[6:11])] = str(info["sha256"])
+        else:
+            for key, digest in dict(manifest.get("finished", {})).items():
+                out[int(key)] = str(digest)
+    except (KeyError, TypeError, ValueError):  # a hand-edited manifest: check every shard
+        return {}
+    return out
+
+
+def _reuse_shard(
+    path: Path, i: int, first: int, count: int, sha256: str | None
+) -> ShardResult | None:
+    """The result of shard ``i`` already on disk, or None when it must be (re)built: it is
+    missing, fails the checksum an earlier run recorded, cannot be decoded (truncated,
+    damaged) or covers other samples."""
+    if not path.exists():
+        return None
+    try:
+        digest = sha256_file(path)
+        if sha256 is not None and digest != sha256:
+            raise DataError(f"dataset shard is corrupted (checksum mismatch): {path}")
+        shard = Shard.load(path)
+    except (DataError, OSError) as exc:
+        log.warning("rebuilding %s: %s", path, exc)
+        return None
+    if shard.span != (first, count):
+        log.warning("rebuilding %s: it covers %s, expected %s", path, shard.span, (first, count))
+        return None
+    counts = collections.Counter(str(f) for f in shard.a["family"])
+    skipped = [
+        {"case": int(c), "reason": "skipped in an earlier run"} for c in shard.a.get("skipped", [])
+    ]
+    return i, digest, len(shard), dict(counts), skipped
+
+
 def _build(
     root: Path,
     kind: str,
@@ -240,13 +325,20 @@ def _build(
     run_tasks = EXECUTORS.get(executor)  # an unknown name lists the valid ones
     _prepare_folder(root)
     manifest_path = root / "manifest.json"
+    known: dict[int, str] = {}  # shard index -> SHA-256 recorded by an earlier run
     if manifest_path.exists():
         old = read_manifest(root)
         if old.get("params") != params or old.get("seed") != seed:
-            raise DataError(
-                f"output folder {root} holds a different dataset (seed {old.get('seed')}, "
-                f"{old.get('params', {}).get('n')} samples); choose another --out"
-            )
+            shards_here = sorted(root.glob("shard-*.npz"))
+            if old.get("status") == "complete" or shards_here:
+                raise DataError(
+                    f"output folder {root} holds a different dataset (seed {old.get('seed')}, "
+                    f"{old.get('params', {}).get('n')} samples); choose another --out"
+                )
+            # an earlier run that stopped before its first shard: nothing to keep
+            log.info("%s: replacing the manifest of a run that wrote no shard", root)
+        else:
+            known = _recorded_shards(old)
     else:
         others = [p.name for p in root.iterdir() if not p.name.startswith(".shard-")]
         if others:
@@ -256,6 +348,16 @@ def _build(
             )
     n_shards = (n + shard_size - 1) // shard_size
     ranges = [(i, i * shard_size, min(shard_size, n - i * shard_size)) for i in range(n_shards)]
+    _remove_temporaries(root)  # of a killed run
+
+    results: dict[int, ShardResult] = {}
+    todo: list[Task] = []
+    for i, first, count in ranges:
+        res = _reuse_shard(root / shard_name(i), i, first, count, known.get(i))
+        if res is not None:
+            results[i] = res
+        else:
+            todo.append((kind, str(root), i, first, count, spec))
     doc: dict[str, Any] = {
         "format": FORMAT,
         "status": "incomplete",
@@ -263,41 +365,41 @@ def _build(
         "params": params,
         "n": int(n),
         "shards": [],
+        "finished": {},
     }
-    write_manifest(root, doc)
-    for stale in root.glob(".shard-*"):  # temporary files of a killed run
-        stale.unlink()
 
-    results: dict[int, ShardResult] = {}
-    todo: list[Task] = []
-    for i, first, count in ranges:
-        path = root / shard_name(i)
-        if path.exists():
-            try:
-                shard = Shard.load(path)
-                if shard.span == (first, count):
-                    counts = collections.Counter(str(f) for f in shard.a["family"])
-                    skipped = [
-                        {"case": int(c), "reason": "skipped in an earlier run"}
-                        for c in shard.a.get("skipped", [])
-                    ]
-                    results[i] = (i, sha256_file(path), len(shard), dict(counts), skipped)
-                    continue
-                log.warning(
-                    "rebuilding %s: it covers %s, expected %s", path, shard.span, (first, count)
-                )
-            except DataError as exc:
-                log.warning("rebuilding %s: %s", path, exc)
-        todo.append((kind, str(root), i, first, count, spec))
+    def record() -> None:
+        doc["finished"] = {str(i): results[i][1] for i in sorted(results)}
+        write_manifest(root, doc)
+
+    record()
+    kill_point("started")
     done = sum(ranges[i][2] for i in results)
     if progress:
         progress(done)
     t0 = time.perf_counter()
-    for res in run_tasks(build_shard, todo, workers or os.cpu_count() or 1):
-        results[res[0]] = res
-        done += ranges[res[0]][2]
-        if progress:
-            progress(done)
+    try:
+        finished = run_tasks(build_shard, todo, workers or os.cpu_count() or 1)
+        try:
+            for res in finished:
+                results[res[0]] = res
+                with signals_deferred():
+                    record()  # a resume trusts this shard by its checksum
+                kill_point("shard-recorded", res[0])
+                done += ranges[res[0]][2]
+                if progress:
+                    progress(done)
+        finally:
+            close = getattr(finished, "close", None)
+            if close is not None:  # a generator: stop its workers now, not when collected
+                close()
+    except BaseException:
+        # the workers are stopped: remove their temporary files, and a manifest that
+        # would only block the folder when no shard was made
+        _remove_temporaries(root)
+        if not results and not any(root.glob("shard-*.npz")):
+            manifest_path.unlink(missing_ok=True)
+        raise
     elapsed = time.perf_counter() - t0
 
     families: collections.Counter[str] = collections.Counter()
@@ -320,6 +422,7 @@ def _build(
         position += written
     n = position
     splits = collections.Counter(split_of(k) for k in range(n))
+    doc.pop("finished", None)
     doc.update(
         status="complete",
         n=n,

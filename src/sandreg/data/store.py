@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
+from sandreg._killpoint import kill_point
 from sandreg.data.sample import Sample
 from sandreg.errors import SandregError
 
@@ -128,6 +129,7 @@ def write_shard(
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # fixed zip timestamps
         digest = sha256_file(tmp)
+        kill_point("shard-temp")
     return digest
 
 
@@ -147,11 +149,14 @@ class Shard:
             raise DataError(f"dataset shard missing: {path}")
         if sha256 is not None and sha256_file(path) != sha256:
             raise DataError(f"dataset shard is corrupted (checksum mismatch): {path}")
-        try:
+        try:  # reads every member whole, so zip's CRC-32 checks all of the data
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, KeyError) as exc:
-            raise DataError(f"dataset shard is corrupted: {path}: {exc}") from None
+        except Exception as exc:  # BadZipFile, zlib.error, EOFError, ValueError, OSError...
+            first = (str(exc).strip().splitlines() or [""])[0][:160]
+            raise DataError(
+                f"dataset shard is corrupted: {path}: {type(exc).__name__}: {first}"
+            ) from None
         missing = {
             "occupied",
             "region",
