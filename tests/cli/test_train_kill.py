@@ -126,3 +126,13 @@ def test_sigterm_inside_a_commit_waits_for_it(data, tmp_path) -> None:
     assert r.returncode == 143, r.stderr[-2000:]
     assert _hidden(out) == []  # the commit finished before the signal was taken
     assert read_checkpoint(out / "last.pt")["epoch"] == 2 and _epochs(out) == [1, 2]
+
+
+def test_resume_refuses_a_changed_model_setting(data, tmp_path) -> None:
+    out = tmp_path / "run"
+    r = _train(data, out, *FIRST[:1], "1", *FIRST[2:])
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = _train(data, out, "--resume", "--epochs", "2", "--set", "head_hidden=32")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--set" in lines[0] and "head_hidden 32 (recorded: 16)" in lines[0]

@@ -63,6 +63,40 @@ def test_resumed_run_continues_identically(tiny_data, tmp_path) -> None:
 def test_resume_refuses_other_data(tiny_data, tmp_path) -> None:
     with pytest.raises(TrainError, match="no checkpoint"):
         train(_cfg(tiny_data, tmp_path / "none", 1), resume=True, progress=False)
+    other = tmp_path / "other"
+    generate_dataset(
+        other,
+        40,
+        seed=12,
+        config=GeneratorConfig(families=("blocks", "gaps")),
+        shard_size=20,
+        workers=1,
+    )
+    train(_cfg(tiny_data, tmp_path / "run", 1), progress=False)
+    with pytest.raises(TrainError, match="other data"):
+        train(_cfg(str(other), tmp_path / "run", 2), resume=True, progress=False)
+
+
+def test_resume_refuses_a_changed_setting_naming_it(tiny_data, tmp_path) -> None:
+    import dataclasses
+
+    train(_cfg(tiny_data, tmp_path / "run", 1), progress=False)
+    before = (tmp_path / "run" / "last.pt").read_bytes()
+    for change, option in (
+        ({"lr": 0.1}, "--lr 0.1"),
+        ({"batch_size": 4}, "--batch-size 4"),
+        ({"augment": False}, "--no-augment"),
+        ({"alphas": (1.0, 1.0, 1.0)}, "--alphas"),
+    ):
+        cfg = dataclasses.replace(_cfg(tiny_data, tmp_path / "run", 2), **change)
+        with pytest.raises(TrainError, match=option):
+            train(cfg, resume=True, progress=False)
+    assert (tmp_path / "run" / "last.pt").read_bytes() == before
+    # what may change: the number of epochs and the threads
+    cfg = dataclasses.replace(_cfg(tiny_data, tmp_path / "run", 2), threads=2)
+    train(cfg, resume=True, progress=False)
+    doc = read_checkpoint(tmp_path / "run" / "last.pt")
+    assert doc["epoch"] == 2 and doc["train_config"]["threads"] == 2
 
 
 def test_ddp_gloo_two_processes(tiny_data, tmp_path) -> None:

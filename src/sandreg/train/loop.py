@@ -299,8 +299,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             _check_settings(cfg, doc["train_config"], last)
         if doc.get("data_checksum") != checksums:
             raise TrainError(f"--resume: {last} was trained on other data (checksums differ)")
-        if model_config_of(doc, last) != model_cfg:
-            raise TrainError(f"--resume: {last} holds a different model configuration")
+        recorded_model = model_config_of(doc, last)
+        if recorded_model != model_cfg:
+            was, now = recorded_model.to_dict(), model_cfg.to_dict()
+            diff = ", ".join(f"{k} {now[k]} (recorded: {was[k]})" for k in now if now[k] != was[k])
+            raise TrainError(
+                f"--resume: --preset/--set give a different model configuration than {last}: {diff}"
+            )
         check_state_fits(model, doc["state_dict"], last)
         model.load_state_dict(doc["state_dict"])
         try:
