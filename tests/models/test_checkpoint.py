@@ -141,7 +141,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 def test_the_command_line_refuses_a_flipped_byte_in_one_line(saved, tmp_path) -> None:
     bad = _flip(saved, saved.stat().st_size // 2, tmp_path / "bad.pt")
     r = _cli("export-onnx", "--weights", str(bad), "--out", str(tmp_path / "m.onnx"))
-    assert r.returncode == 2
+    assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "checksum mismatch" in lines[0] and str(bad) in lines[0]
     assert not (tmp_path / "m.onnx").exists()
@@ -154,6 +154,6 @@ def test_the_command_line_refuses_a_wrong_shape_in_one_line(tmp_path) -> None:
     doc["state_dict"][key] = torch.zeros(1)
     ckpt.write_checkpoint_file(tmp_path / "shape.pt", doc)
     r = _cli("export-onnx", "--weights", str(tmp_path / "shape.pt"), "--out", str(tmp_path / "x"))
-    assert r.returncode == 2
+    assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and f"wrong shape {key}" in lines[0], r.stderr
