@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import os
+import pwd
+import shutil
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -37,3 +43,52 @@ def rng() -> np.random.Generator:
 
 def random_grid(rng: np.random.Generator, h: int, w: int, density: float) -> np.ndarray:
     return rng.random((h, w)) < density
+
+
+@functools.cache
+def _unprivileged_prefix() -> tuple[str, ...] | None:
+    if os.geteuid() != 0:
+        return ()
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        return None
+    try:
+        user = pwd.getpwnam("nobody")
+        uid, gid = user.pw_uid, user.pw_gid
+    except KeyError:
+        uid = gid = 65534
+    # CAP_DAC_READ_SEARCH alone: it may read the interpreter and the sources wherever they
+    # are (e.g. under a 0700 /root), but writes only where any user may
+    prefix = (
+        setpriv,
+        f"--reuid={uid}",
+        f"--regid={gid}",
+        "--clear-groups",
+        "--inh-caps=+dac_read_search",
+        "--ambient-caps=+dac_read_search",
+    )
+    probe = tempfile.mkdtemp()  # root's, 0700: an unprivileged user cannot write into it
+    try:
+        code = (
+            "import numpy, sys\n"
+            "try:\n    open(sys.argv[1] + '/x', 'w')\n"
+            "except PermissionError:\n    sys.exit(0)\n"
+            "sys.exit(1)"
+        )
+        r = subprocess.run([*prefix, sys.executable, "-c", code, probe], capture_output=True)
+        if r.returncode != 0:
+            return None
+    except OSError:
+        return None
+    finally:
+        shutil.rmtree(probe, ignore_errors=True)
+    return prefix
+
+
+def unprivileged(argv: list[str]) -> list[str]:
+    """``argv`` run as an unprivileged user: as is when we are not root; as root (CI), as
+    ``nobody`` through ``setpriv``.  Skips the test only when no unprivileged user can be had."""
+    prefix = _unprivileged_prefix()
+    if prefix is None:
+        pytest.skip("no unprivileged user to run as (needs setpriv and user nobody)")
+    return [*prefix, *argv]

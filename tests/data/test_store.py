@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -10,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from conftest import unprivileged
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig, make_sample
 from sandreg.data.store import DataError, Dataset, split_indices
@@ -68,12 +68,35 @@ def test_bad_output_folders(tmp_path) -> None:
     generate_dataset(tmp_path / "ok", 3, seed=1, config=SMALL, workers=1)
     with pytest.raises(DataError, match="different dataset"):
         generate_dataset(tmp_path / "ok", 3, seed=2, config=SMALL, workers=1)
-    if os.geteuid() != 0:  # root ignores permission bits
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o500)
-        with pytest.raises(OutputError, match="not writable"):
-            generate_dataset(ro, 2, config=SMALL, workers=1)
+
+
+def test_unwritable_output_folder_refused(tmp_path) -> None:
+    """As a user who cannot write the folder (as root, CI included, run as ``nobody``: root
+    ignores permission bits): the API raises OutputError, the CLI says so in one line."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    code = (
+        "import sys\n"
+        "from sandreg.data.build import generate_dataset\n"
+        "from sandreg.data.generate import GeneratorConfig\n"
+        "from sandreg.errors import OutputError\n"
+        "try:\n"
+        "    generate_dataset(sys.argv[1], 2, config=GeneratorConfig(), workers=1)\n"
+        "except OutputError as exc:\n"
+        "    print(exc)\n"
+        "    sys.exit(0)\n"
+        "sys.exit(1)\n"
+    )
+    r = subprocess.run(
+        unprivileged([sys.executable, "-c", code, str(ro)]), capture_output=True, text=True
+    )
+    assert r.returncode == 0 and "not writable" in r.stdout, (r.stdout, r.stderr[-1000:])
+    cli = [sys.executable, "-m", "sandreg", "data", "generate", "--out", str(ro), "--n", "2"]
+    r = subprocess.run(unprivileged(cli), capture_output=True, text=True)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "not writable" in lines[0], r.stderr
+    assert str(ro) in lines[0] and list(ro.iterdir()) == []
 
 
 def test_unwritable_output_folder_cli(tmp_path) -> None:

@@ -143,7 +143,6 @@ class NetworkFrame:
         return img[..., rows[:, None], cols[None, :]]
 
 
-
 def resize_to_network(occupied: NDArray[np.bool_], size: int) -> tuple[NDArray[np.bool_], float]:
     """The map in the network frame of ``size`` (see :class:`NetworkFrame`) and its scale."""
     occ = np.asarray(occupied, dtype=bool)
