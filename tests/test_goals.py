@@ -49,3 +49,59 @@ def test_validation_errors_name_the_goal(m, goals, pattern) -> None:
 def test_valid_goals_pass(m) -> None:
     out = validate_goals(m, [[1.5, 1.5], [12, 18], [5.0, 5.0]])  # (5, 5) is a corner: free
     assert out.shape == (3, 2)
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "pattern"),
+    [
+        # JSON: only numbers are coordinates
+        ("b.json", "[[true, false], [3, 4]]", r"b\.json: goal 0 is not a pair of finite numbers"),
+        ("b.json", "[[1, 2], [3, true]]", r"goal 1 is not a pair.*\[3, true\]"),
+        ("b.json", '[[1, 2], ["3", 4]]', r"goal 1 is not a pair"),
+        ("b.json", '[[1, 2], {"x": 3, "y": 4}]', r"goal 1 is not a pair"),
+        ("b.json", "[[1, 2], [1e400, 4]]", r"goal 1 is not a pair of finite"),
+        ("b.json", f"[[1, 2], [{10**400}, 4]]", r"goal 1 is not a pair of finite"),
+        ("b.json", "[[1, 2], [NaN, 4]]", r"goal 1 is not a pair of finite"),
+        ("b.json", "[[1, 2], [3, 4, 5]]", r"goal 1 is not a pair"),
+        ("b.json", '{"goals": [[1, 2], [3, 4]], "frame": "world"}', r"key\(s\) 'frame'"),
+        ("b.json", '{"points": [[1, 2], [3, 4]]}', r"key\(s\) 'points'"),
+        ("b.json", '{"goals": [[1, 2]], "goals": [[3, 4]]}', r"'goals' appears twice"),
+        # CSV: a column more or less is refused with its line, never dropped
+        ("b.csv", "1,2\n3,4,5\n", r"b\.csv line 2: 3 fields in '3,4,5', expected 2"),
+        ("b.csv", "1,2,0\n3,4,0\n", r"b\.csv line 1: 3 fields"),
+        ("b.csv", "1,2,\n3,4,\n", r"line 1: 3 fields"),
+        ("b.csv", "1,2\n\n3\n", r"line 3: 1 fields in '3'"),
+        ("b.csv", "x,y\n1,2\n3,4,5\n", r"line 3: 3 fields in '3,4,5', the header \(line 1\) has 2"),
+        ("b.csv", "name,x,y\na,1,2\nb,3\n", r"line 3: 2 fields.*header \(line 1\) has 3"),
+        ("b.csv", "x,x,y\n1,2,3\n", r"line 1: the CSV header must name column x once"),
+        ("b.csv", "a,b\n1,2\n", r"line 1: the CSV header must name column x once"),
+        ("b.csv", "x,y\n1,2\n3,four\n", r"line 3: goal 1 is not a pair of numbers"),
+        ("b.csv", "x,y\n1,2\n3,inf\n", r"line 3: goal 1 has non-finite"),
+        ("b.csv", '1,2\n"3,4\n', r"b\.csv line 2: 1 fields"),
+    ],
+)
+def test_goal_files_are_never_misread(tmp_path, name, text, pattern) -> None:
+    (tmp_path / name).write_text(text)
+    with pytest.raises(GoalError, match=pattern):
+        load_goals(tmp_path / name)
+
+
+def test_goal_files_documented_forms(tmp_path) -> None:
+    """The forms the docstring promises still read: named extra columns, a BOM, CRLF,
+    spaces, {"goals": ...}, integers and floats."""
+    files = {
+        "a.csv": "name,x,y\nkitchen,1,2\nhall,3,4\n",
+        "b.csv": "\ufeffx, y\r\n1, 2\r\n3 ,4\r\n",
+        "c.csv": "\ufeff1,2\n\n3,4\n",
+        "d.json": '{"goals": [[1, 2.0], [3, 4]]}',
+        "e.json": "\ufeff[[1, 2], [3.0, 4]]",
+    }
+    for f, text in files.items():
+        (tmp_path / f).write_text(text, encoding="utf-8")
+        assert load_goals(tmp_path / f).tolist() == [[1, 2], [3, 4]], f
+
+
+def test_goal_file_that_is_a_folder(tmp_path) -> None:
+    (tmp_path / "g.csv").mkdir()
+    with pytest.raises(GoalError, match=r"g\.csv is a folder"):
+        load_goals(tmp_path / "g.csv")

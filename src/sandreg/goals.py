@@ -39,47 +39,126 @@ def parse_goals(text: str) -> NDArray[np.float64]:
 
 
 def load_goals(path: str | os.PathLike[str]) -> NDArray[np.float64]:
-    """Read goals from JSON (a list of ``[x, y]``, or ``{"goals": [...]}``) or CSV (x,y columns)."""
+    """Read goals from a file, by its suffix:
+
+    * ``.json``: a list of ``[x, y]`` pairs of numbers, or ``{"goals": [...]}`` (no other
+      key).  ``true``/``false``, strings and objects are not coordinates and are refused.
+    * ``.csv``: exactly two columns ``x,y`` per line, or a header line that names columns
+      ``x`` and ``y`` (other named columns, e.g. ``name``, are ignored) and rows with as many
+      fields as the header.  A row with a field more or less is refused with its line.
+
+    Raises:
+        GoalError: naming the file and, where there is one, the goal or line.
+    """
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise GoalError(f"goals file not found: {p}") from None
+    except IsADirectoryError:
+        raise GoalError(f"goals file {p} is a folder") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise GoalError(f"cannot read goals file {p}: {exc}") from None
     if p.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise GoalError(f"goals file {p} is not valid JSON: {exc}") from None
-        if isinstance(data, dict):
-            data = data.get("goals")
-        if not isinstance(data, list):
-            raise GoalError(f"goals file {p}: expected a list of [x, y]")
-        rows = data
+        goals = _json_goals(p, text)
     elif p.suffix.lower() == ".csv":
-        reader = csv.reader(text.splitlines())
-        table = [r for r in reader if r and any(s.strip() for s in r)]
-        if table and not _is_number(table[0][0]):
-            header = [h.strip().lower() for h in table[0]]
-            if "x" not in header or "y" not in header:
-                raise GoalError(f"goals file {p}: CSV header must name columns x and y")
-            ix, iy = header.index("x"), header.index("y")
-            rows = [[r[ix], r[iy]] for r in table[1:]]
-        else:
-            rows = [r[:2] for r in table]
+        goals = _csv_goals(p, text)
     else:
         raise GoalError(f"goals file {p}: unknown format {p.suffix!r} (use .json or .csv)")
-    goals = []
-    for k, row in enumerate(rows):
-        try:
-            x, y = float(row[0]), float(row[1])
-            if len(row) != 2 or not (math.isfinite(x) and math.isfinite(y)):
-                raise ValueError
-        except (TypeError, ValueError, IndexError):
-            raise GoalError(f"goals file {p}: goal {k} is not a pair of numbers: {row!r}") from None
-        goals.append((x, y))
     return np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
+    keys = [k for k, _ in pairs]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise ValueError(f"key {k!r} appears twice")
+    return dict(pairs)
+
+
+def _json_goals(p: Path, text: str) -> list[tuple[float, float]]:
+    try:
+        data = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except json.JSONDecodeError as exc:
+        raise GoalError(f"goals file {p} is not valid JSON: {exc}") from None
+    except ValueError as exc:
+        raise GoalError(f"goals file {p}: {exc}") from None
+    if isinstance(data, dict):
+        other = sorted(k for k in data if k != "goals")
+        if other or "goals" not in data:
+            raise GoalError(
+                f'goals file {p}: expected a list of [x, y] or {{"goals": [...]}}, got '
+                f"key(s) {', '.join(map(repr, other or list(data)))}"
+            )
+        data = data["goals"]
+    if not isinstance(data, list):
+        raise GoalError(f"goals file {p}: expected a list of [x, y]")
+    goals = []
+    for k, row in enumerate(data):
+        ok = isinstance(row, list) and len(row) == 2
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+        try:
+            x, y = (float(row[0]), float(row[1])) if ok else (math.nan, math.nan)
+        except OverflowError:
+            x = y = math.inf
+        if not ok or not (math.isfinite(x) and math.isfinite(y)):
+            raise GoalError(
+                f"goals file {p}: goal {k} is not a pair of finite numbers: {_show(row)}"
+            )
+        goals.append((x, y))
+    return goals
+
+
+def _show(value: object) -> str:
+    text = json.dumps(value) if not isinstance(value, float) else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _csv_goals(p: Path, text: str) -> list[tuple[float, float]]:
+    reader = csv.reader(text.splitlines())
+    lines: list[tuple[int, list[str]]] = []
+    try:
+        for r in reader:
+            if r and any(s.strip() for s in r):
+                lines.append((reader.line_num, [s.strip() for s in r]))
+    except csv.Error as exc:
+        raise GoalError(f"goals file {p} line {reader.line_num}: {exc}") from None
+    if not lines:
+        return []
+    columns, ix, iy, header_line = 2, 0, 1, 0
+    if not _is_number(lines[0][1][0]):
+        header_line, names = lines[0][0], [h.lower() for h in lines[0][1]]
+        for name in ("x", "y"):
+            if names.count(name) != 1:
+                raise GoalError(
+                    f"goals file {p} line {header_line}: the CSV header must name column "
+                    f"{name} once, got {','.join(lines[0][1])!r}"
+                )
+        columns, ix, iy = len(names), names.index("x"), names.index("y")
+        lines = lines[1:]
+    goals = []
+    for k, (line, row) in enumerate(lines):
+        if len(row) != columns:
+            expected = (
+                f"the header (line {header_line}) has {columns}"
+                if header_line
+                else "expected 2 (x,y; a header line naming x and y allows more columns)"
+            )
+            raise GoalError(
+                f"goals file {p} line {line}: {len(row)} fields in {','.join(row)!r}, {expected}"
+            )
+        try:
+            x, y = float(row[ix]), float(row[iy])
+        except ValueError:
+            raise GoalError(
+                f"goals file {p} line {line}: goal {k} is not a pair of numbers: {','.join(row)!r}"
+            ) from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise GoalError(
+                f"goals file {p} line {line}: goal {k} has non-finite coordinates {','.join(row)!r}"
+            )
+        goals.append((x, y))
+    return goals
 
 
 def _is_number(s: str) -> bool:
