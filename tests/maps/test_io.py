@@ -207,3 +207,56 @@ def test_ros_yaml_modes_follow_map_server(tmp_path) -> None:
     assert rw.occupied.tolist() == [[False, True, True, False]]
     with pytest.raises(MapError, match="mode must be"):
         load_map(write("fancy", Image.fromarray(grey), "f"))
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ("type octile\nheight 0\nwidth 4\nmap\n", r"height and width must be >= 1, got 0 and 4"),
+        ("type octile\nheight -2\nwidth 2\nmap\n", r"height and width must be >= 1"),
+        ("type octile\nheight 2\nwidth 2\nmap\n..@@\n..\n", r"line 5: 4 cells, .* width 2"),
+        ("type octile\nheight 2\nwidth 2\nmap\n..\n..\n.@\n", r"line 7: more rows than .* 2"),
+    ],
+)
+def test_movingai_sizes_that_disagree_are_refused(tmp_path, text, pattern) -> None:
+    (tmp_path / "m.map").write_text(text)
+    with pytest.raises(MapError, match=r"m\.map.*" + pattern):
+        load_map(tmp_path / "m.map")
+
+
+@pytest.mark.parametrize(
+    ("extra", "pattern"),
+    [
+        ("resolution: true\norigin: [0, 0, 0]\n", r"resolution must be a number, got True"),
+        ("resolution: '0.05'\norigin: [0, 0, 0]\n", r"resolution must be a number"),
+        ("resolution: 0.05\norigin: '120'\n", r"origin must be \[x, y, yaw\], got '120'"),
+        ("resolution: 0.05\norigin: [true, 0, 0]\n", r"origin must be a number"),
+        ("resolution: 0.05\norigin: [0, 0, 0]\nnegate: 0.5\n", r"negate must be 0 or 1"),
+        ("resolution: 0.05\norigin: [0, 0, 0]\nnegate: 2\n", r"negate must be 0 or 1"),
+        (
+            "resolution: 0.05\norigin: [0, 0, 0]\noccupied_thresh: true\n",
+            r"occupied_thresh must be a number",
+        ),
+    ],
+)
+def test_ros_yaml_values_that_are_not_numbers_are_refused(tmp_path, extra, pattern) -> None:
+    Image.fromarray(np.full((4, 4), 254, np.uint8)).save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text("image: m.pgm\n" + extra)
+    with pytest.raises(MapError, match=r"m\.yaml: " + pattern):
+        load_map(tmp_path / "m.yaml")
+
+
+def test_npy_with_nan_or_complex_is_refused(tmp_path) -> None:
+    np.save(tmp_path / "a.npy", np.array([[0.0, np.nan], [0.0, 0.0]]))
+    np.save(tmp_path / "b.npy", np.zeros((2, 2), complex))
+    with pytest.raises(MapError, match=r"a\.npy holds NaN or inf"):
+        load_map(tmp_path / "a.npy")
+    with pytest.raises(MapError, match=r"b\.npy has complex dtype"):
+        load_map(tmp_path / "b.npy")
+
+
+def test_an_image_over_pillows_size_limit_is_refused(tmp_path, monkeypatch) -> None:
+    Image.fromarray(np.full((64, 64), 255, np.uint8)).save(tmp_path / "big.png")
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 1000)  # 4096 pixels: over twice the limit
+    with pytest.raises(MapError, match=r"big\.png is too large to read safely"):
+        load_map(tmp_path / "big.png")

@@ -84,6 +84,8 @@ def _read_grey(path: Path) -> NDArray[np.uint8]:
         raise MapError(f"map file not found: {path}") from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
         raise MapError(f"cannot read map image {path}: {exc}") from None
+    except Image.DecompressionBombError as exc:
+        raise MapError(f"map image {path} is too large to read safely: {exc}") from None
 
 
 UNKNOWN_GREY = 205
@@ -136,6 +138,10 @@ def load_npy(path: str | os.PathLike[str]) -> OccupancyMap:
         raise MapError(f"map array {p} must be 2-D and non-empty, got shape {arr.shape}")
     if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
         raise MapError(f"map array {p} has non-numeric dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise MapError(f"map array {p} has complex dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
+        raise MapError(f"map array {p} holds NaN or inf: neither free nor occupied")
     return OccupancyMap(arr != 0, name=p.stem)
 
 
@@ -164,14 +170,25 @@ def load_ros_yaml(
     missing = [k for k in ("image", "resolution", "origin") if k not in meta]
     if missing:
         raise MapError(f"map YAML {p} lacks required key(s): {', '.join(missing)}")
-    try:
-        resolution = float(meta["resolution"])
-        origin = [float(v) for v in meta["origin"]]
-        negate = int(meta.get("negate", 0))
-        occ_t = float(meta.get("occupied_thresh", 0.65))
-        free_t = float(meta.get("free_thresh", 0.196))
-    except (TypeError, ValueError) as exc:
-        raise MapError(f"map YAML {p} has a malformed value: {exc}") from None
+
+    def number(key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise MapError(f"map YAML {p}: {key} must be a number, got {value!r}")
+        try:
+            return float(value)
+        except OverflowError:
+            raise MapError(f"map YAML {p}: {key} is out of range: {value!r}") from None
+
+    resolution = number("resolution", meta["resolution"])
+    if not isinstance(meta["origin"], list):
+        raise MapError(f"map YAML {p}: origin must be [x, y, yaw], got {meta['origin']!r}")
+    origin = [number("origin", v) for v in meta["origin"]]
+    negate_value = meta.get("negate", 0)
+    if negate_value not in (0, 1) or isinstance(negate_value, float):  # True == 1: allowed
+        raise MapError(f"map YAML {p}: negate must be 0 or 1, got {negate_value!r}")
+    negate = int(negate_value)
+    occ_t = number("occupied_thresh", meta.get("occupied_thresh", 0.65))
+    free_t = number("free_thresh", meta.get("free_thresh", 0.196))
     if len(origin) == 2:
         origin.append(0.0)
     if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
@@ -235,9 +252,22 @@ def load_movingai(path: str | os.PathLike[str]) -> OccupancyMap:
         h, w = int(header["height"]), int(header["width"])
     except (KeyError, ValueError):
         raise MapError(f"MovingAI map {p} lacks a valid height/width header") from None
+    if h < 1 or w < 1:
+        raise MapError(f"MovingAI map {p}: height and width must be >= 1, got {h} and {w}")
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + h]]
     if i >= len(lines) or len(rows) != h or any(len(r) < w for r in rows):
         raise MapError(f"MovingAI map {p}: expected {h} rows of {w} cells after 'map'")
+    for k, r in enumerate(rows):
+        if len(r.rstrip()) > w:  # never cut a row short in silence
+            raise MapError(
+                f"MovingAI map {p} line {i + 2 + k}: {len(r.rstrip())} cells, the header says "
+                f"width {w}"
+            )
+    extra = [k for k in range(i + 1 + h, len(lines)) if lines[k].strip()]
+    if extra:
+        raise MapError(
+            f"MovingAI map {p} line {extra[0] + 1}: more rows than the header's height {h}"
+        )
     grid = np.array([[ch not in _MOVINGAI_FREE for ch in r[:w]] for r in rows], dtype=bool)
     return OccupancyMap(grid, name=p.stem)
 
