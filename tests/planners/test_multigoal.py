@@ -24,18 +24,39 @@ def test_contract_on_simple(name) -> None:
     np.testing.assert_allclose(result.weights, result.weights.T)
 
 
-@pytest.mark.parametrize("name", ["all-pairs-rrt-star", "euclidean-rrt-star", "sff"])
-def test_complex_gives_tour_or_names_missing_pairs(name) -> None:
+# budgets with which each sampling planner must connect the complex scenario (a tour whose
+# legs are all found), and one with which none can (20 samples for 12 goals in a maze)
+GENEROUS = {"all-pairs-rrt-star": 3000, "euclidean-rrt-star": 20000, "sff": 20000}
+
+
+@pytest.mark.parametrize("name", sorted(GENEROUS))
+def test_complex_with_a_generous_budget_is_a_tour(name) -> None:
     sc = load_scenario("complex")
-    r = plan_tour(sc.map, sc.goals, name, seed=0)
-    if r.success:
-        check_tour(r, sc.map, sc.goals)
-        assert r.cost >= plan_tour(sc.map, sc.goals, "oracle").cost - 1e-6
-    else:
-        # the message names the legs the tour needed; each is among the reported pairs
-        named = re.findall(r"(\d+)-(\d+)", r.message)
-        assert named and {(int(a), int(b)) for a, b in named} <= set(r.missing_pairs)
-    assert r.samples and r.samples > 0
+    r = plan_tour(sc.map, sc.goals, name, seed=0, max_samples=GENEROUS[name])
+    assert r.success, r.message
+    check_tour(r, sc.map, sc.goals)
+    assert r.cost >= plan_tour(sc.map, sc.goals, "oracle").cost - 1e-6
+    assert r.samples and 0 < r.samples
+    assert all(np.isfinite(x.cost) for x in r.leg_records)
+
+
+@pytest.mark.parametrize("name", sorted(GENEROUS))
+def test_complex_with_a_tiny_budget_is_a_visible_failure(name, capsys) -> None:
+    """No tour: success False, no path, an infinite cost and a message that names the legs
+    the tour needed (each among the reported pairs); the CLI prints FAILED and exits 1."""
+    from sandreg.cli.main import main
+
+    sc = load_scenario("complex")
+    r = plan_tour(sc.map, sc.goals, name, seed=0, max_samples=20)
+    assert not r.success and len(r.path) == 0 and not np.isfinite(r.cost)
+    named = re.findall(r"(\d+)-(\d+)", r.message)
+    assert "not found" in r.message and named
+    assert {(int(a), int(b)) for a, b in named} <= set(r.missing_pairs)
+    assert r.samples and 0 < r.samples <= 20 * len(sc.goals) ** 2
+    argv = ["plan", "--scenario", "complex", "--planner", name, "--max-samples", "20"]
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert f"planner  {name}: FAILED: the tour needs legs that were not found" in out
 
 
 def test_sample_budgets() -> None:

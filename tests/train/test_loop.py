@@ -61,8 +61,32 @@ def test_resumed_run_continues_identically(tiny_data, tmp_path) -> None:
 
 
 def test_resume_refuses_other_data(tiny_data, tmp_path) -> None:
+    """No checkpoint; a checkpoint trained on other data (another dataset, or one more mixed
+    in); another model: each refused, and the run's files are left as they were."""
+    import dataclasses
+
     with pytest.raises(TrainError, match="no checkpoint"):
         train(_cfg(tiny_data, tmp_path / "none", 1), resume=True, progress=False)
+    out = tmp_path / "run"
+    train(_cfg(tiny_data, out, 1), progress=False)
+    before = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()}
+    assert {"last.pt", "best.pt", "metrics.csv"} <= set(before)
+    other = tmp_path / "other"
+    generate_dataset(other, 12, seed=12, config=GeneratorConfig(families=("blocks",)), workers=1)
+    for data in ([str(other)], [tiny_data, str(other)]):
+        cfg = dataclasses.replace(_cfg(tiny_data, out, 2), data=data)
+        with pytest.raises(TrainError, match=r"last\.pt was trained on other data"):
+            train(cfg, resume=True, progress=False)
+    bigger = dataclasses.replace(
+        _cfg(tiny_data, out, 2), model_overrides={**TINY, "head_hidden": 32}
+    )
+    with pytest.raises(TrainError, match="different model configuration"):
+        train(bigger, resume=True, progress=False)
+    after = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()}
+    assert after == before
+    # the same data still resumes (the refusals above are about the data, not any resume)
+    train(_cfg(tiny_data, out, 2), resume=True, progress=False)
+    assert read_checkpoint(out / "last.pt")["epoch"] == 2
 
 
 def test_ddp_gloo_two_processes(tiny_data, tmp_path) -> None:
