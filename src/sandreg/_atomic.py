@@ -30,6 +30,25 @@ def check_writable(path: str | os.PathLike[str]) -> Path:
     return p
 
 
+def check_writable_folder(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """Return ``path`` after checking that it is a folder that can be written, or that it
+    can be made: the nearest existing folder above it is writable, and nothing on the way
+    is a file.  Nothing is created here."""
+    p = Path(path)
+    if not str(path).strip():
+        raise OutputError(f"{what}: empty path")
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{what} {p} exists and is not a folder")
+    probe = p if p.is_dir() else p.absolute().parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError(f"{what} {p}: {probe} is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {p}: folder {probe} is not writable")
+    return p
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds.

@@ -6,31 +6,47 @@ import argparse
 import sys
 
 from sandreg import _json as strict_json
-from sandreg.cli.types import bounded, positive_float, positive_int
+from sandreg.cli.types import bounded, int_range, name_list, workers_int
 from sandreg.errors import OptionError
 
 HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
+COUNT = int_range(1, 10_000)
+
+
+def _scenario_names() -> list[str]:
+    from sandreg.scenarios import list_scenarios
+
+    return list_scenarios()
+
+
+SCENARIOS = name_list("scenario", _scenario_names)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
     pl = sub.add_parser("planners", help="single-query planners (and OMPL's RRT* if installed)")
-    pl.add_argument("--scenarios", default="simple,complex")
-    pl.add_argument("--queries", type=positive_int, default=5, help="goal pairs per scenario")
-    pl.add_argument("--seeds", type=positive_int, default=5)
+    pl.add_argument("--scenarios", type=SCENARIOS, default="simple,complex")
+    pl.add_argument("--queries", type=COUNT, default=5, help="goal pairs per scenario")
+    pl.add_argument("--seeds", type=COUNT, default=5)
     pl.add_argument(
         "--budget",
         type=bounded(int, "an integer from 1 to 5,000,000", low=1, high=5_000_000),
         default=2000,
         help="samples per run",
     )
-    pl.add_argument("--step-size", type=positive_float, default=8.0)
+    pl.add_argument(
+        "--step-size",
+        type=bounded(
+            float, "a number > 0 and at most 4096 (px)", low=0, high=4096, strict_low=True
+        ),
+        default=8.0,
+    )
     pl.add_argument("--no-ompl", action="store_true", help="skip OMPL even if installed")
     pl.add_argument("--json", default="bench-planners.json", metavar="OUT")
     pl.set_defaults(_action=_planners)
     sr = sub.add_parser("sreg", help="the S&Reg planner end to end: costs, stages, processes")
-    sr.add_argument("--scenarios", default="simple,complex,complex-24")
-    sr.add_argument("--seeds", type=positive_int, default=20)
+    sr.add_argument("--scenarios", type=SCENARIOS, default="simple,complex,complex-24")
+    sr.add_argument("--seeds", type=COUNT, default=20)
     sr.add_argument("--no-processes", action="store_true", help="skip the whole-process timings")
     sr.add_argument(
         "--many-goals",
@@ -43,11 +59,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pp = sub.add_parser(
         "paper", help="the paper's experiments: Table I, Figs. 9-12, with the optimum"
     )
-    pp.add_argument("--runs", type=positive_int, default=20, help="runs per algorithm (20)")
+    pp.add_argument("--runs", type=COUNT, default=20, help="runs per algorithm (20)")
     pp.add_argument("--out", default="bench-paper", metavar="DIR", help="output folder")
     pp.add_argument("--quick", action="store_true", help="2 runs, sweep of 4 and 8 goals")
     pp.add_argument(
-        "--workers", type=positive_int, default=None, help="processes (default: the CPUs)"
+        "--workers", type=workers_int, default=None, help="processes (default: the CPUs)"
     )
     pp.set_defaults(_action=_paper)
 
@@ -110,6 +126,7 @@ def _planners(args: argparse.Namespace) -> int:
 def _paper(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from sandreg._atomic import check_writable_folder
     from sandreg.bench.paper import run_paper, summary_markdown
     from sandreg.errors import OutputError
 
@@ -118,6 +135,7 @@ def _paper(args: argparse.Namespace) -> int:
         raise OutputError(f"--out {out} exists and is not a folder")
     if not out.resolve().parent.is_dir():
         raise OutputError(f"--out {out}: folder {out.resolve().parent} does not exist")
+    check_writable_folder(out, "--out")
     doc = run_paper(out, runs=args.runs, quick=args.quick, workers=args.workers)
     print(summary_markdown(doc))
     print(f"wrote {out}/ (records.json, records.csv, summary.md, fig9-fig12 PNGs)")

@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sandreg import _json as strict_json
-from sandreg.cli.types import bounded, positive_float, positive_int
+from sandreg.cli.types import bounded, int_range, name_list, workers_int
 from sandreg.data.build import DEFAULT_SHARD_SIZE, export_cemp, generate_dataset, list_executors
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.sample import DEFAULT_BAND_PX
@@ -19,6 +18,8 @@ from sandreg.data.store import Dataset
 from sandreg.maps.families import list_families
 
 HELP = "generate, import (CEMP), show and summarise training datasets"
+BAND = bounded(float, "a number > 0 and at most 4096 (px)", low=0.0, high=4096.0, strict_low=True)
+SHARD_SIZE = int_range(1, 1_000_000)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -27,7 +28,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = sub.add_parser("generate", help="generate labelled samples (exact ground truth)")
     g.add_argument("--out", required=True, metavar="DIR", help="dataset folder (resumable)")
     g.add_argument(
-        "--n", type=positive_int, default=16000, help="number of samples (default 16000)"
+        "--n",
+        type=int_range(1, 100_000_000),
+        default=16000,
+        help="number of samples (default 16000)",
     )
     g.add_argument(
         "--seed",
@@ -35,16 +39,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
     )
     g.add_argument(
-        "--workers", type=positive_int, default=None, help="processes (default: all cores)"
+        "--workers", type=workers_int, default=None, help="processes (default: all cores)"
     )
     g.add_argument(
         "--families",
+        type=name_list("map family", list_families),
         default=",".join(list_families()),
         help=f"comma-separated mix of: {', '.join(list_families())} (default: all)",
     )
     g.add_argument(
         "--band",
-        type=positive_float,
+        type=BAND,
         default=DEFAULT_BAND_PX,
         help=f"region label width in px (default {DEFAULT_BAND_PX:g})",
     )
@@ -54,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=256,
         help="map side in px (default 256)",
     )
-    g.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE)
+    g.add_argument("--shard-size", type=SHARD_SIZE, default=DEFAULT_SHARD_SIZE)
     g.add_argument(
         "--executor",
         choices=list_executors(),
@@ -66,9 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c = sub.add_parser("import-cemp", help="convert a CEMP split folder to our format")
     c.add_argument("split", metavar="SPLIT_FOLDER", help="e.g. ../shared/datasets/cemp/TRAIN")
     c.add_argument("--out", required=True, metavar="DIR")
-    c.add_argument("--workers", type=positive_int, default=None)
-    c.add_argument("--band", type=positive_float, default=DEFAULT_BAND_PX)
-    c.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE)
+    c.add_argument("--workers", type=workers_int, default=None)
+    c.add_argument("--band", type=BAND, default=DEFAULT_BAND_PX)
+    c.add_argument("--shard-size", type=SHARD_SIZE, default=DEFAULT_SHARD_SIZE)
     c.set_defaults(_action=_import_cemp)
 
     s = sub.add_parser("show", help="a grid of inputs and labels (paper Fig. 6a/b)")
@@ -159,8 +164,10 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _import_cemp(args: argparse.Namespace) -> int:
+    from sandreg._atomic import check_writable_folder
     from sandreg.data.cemp import CempSplit
 
+    check_writable_folder(args.out, "--out")  # outputs first, as every command
     n = len(CempSplit(args.split))
     ds = _with_progress(
         n,
@@ -178,8 +185,11 @@ def _import_cemp(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace) -> int:
     from sandreg._atomic import check_writable
+    from sandreg.errors import OutputError
     from sandreg.plotting import save_sample_grid
 
+    if not str(args.out).lower().endswith(".png"):
+        raise OutputError(f"--out {args.out}: the grid is written as PNG; name it .png")
     check_writable(args.out)
     ds = Dataset.open(args.dir)
     pool = np.arange(len(ds)) if args.split == "all" else ds.split(args.split)
@@ -191,12 +201,12 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _stats(args: argparse.Namespace) -> int:
-    from sandreg._atomic import atomic_open
+    from sandreg._atomic import atomic_open, check_writable_folder
     from sandreg.data.stats import dataset_stats
     from sandreg.plotting import save_histogram
 
     ds = Dataset.open(args.dir)
-    out = Path(args.out or args.dir)
+    out = check_writable_folder(args.dir if args.out is None else args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     st = dataset_stats(ds)
     arrays: dict[str, Any] = st.pop("_arrays")

@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Iterator
 from typing import Any
 
-from sandreg.cli.types import positive_int
+from sandreg.cli.types import device, int_range, positive_int
 from sandreg.data.sample import Sample
 
 HELP = "evaluate the network on a dataset split or a CEMP split folder"
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max", type=positive_int, default=None, help="evaluate at most this many cases"
     )
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device, default="cpu")
     p.add_argument(
         "--precision",
         choices=("auto", "bf16", "fp32"),
@@ -42,16 +42,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="torch",
         help="torch (default; the shipped .pt) or onnx (the shipped int8 .onnx, as planning runs)",
     )
-    p.add_argument("--batch-size", type=positive_int, default=32)
+    p.add_argument("--batch-size", type=int_range(1, 65_536), default=32)
 
 
 def run(args: argparse.Namespace) -> int:
     import logging
 
+    from sandreg._atomic import check_writable_folder
     from sandreg.evaluation import evaluate_samples, write_report
     from sandreg.models.checkpoint import shipped_weights_path
     from sandreg.models.runtime import load_predictor, shipped_onnx_path
 
+    check_writable_folder(args.out, "--out")  # before any work; nothing is made here
     if args.runtime == "torch":
         from sandreg.models.checkpoint import load_model
         from sandreg.models.inference import Predictor

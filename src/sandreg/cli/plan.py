@@ -140,6 +140,9 @@ def run(args: argparse.Namespace) -> int:
     # Check outputs first so that a bad path fails before any work and nothing is written.
     check_outputs(args)
     if args.scenario:
+        for flag, value in (("--threshold", args.threshold), ("--unknown", args.unknown)):
+            if value is not None:
+                raise OptionError(f"{flag} applies to --map files, not to --scenario")
         sc = load_scenario(args.scenario)
         occupancy, goals = sc.map, sc.goals
     else:

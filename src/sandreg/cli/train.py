@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
+from typing import Any
 
-from sandreg.cli.types import bounded, positive_float, positive_int
+from sandreg.cli.types import bounded, device, int_range, number_triple, positive_int, workers_int
+from sandreg.errors import OptionError
 
 HELP = "train the S&Reg network (checkpoint every epoch, --resume)"
 
@@ -25,11 +28,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="checkpoints and metrics.csv (default runs/train)",
     )
     p.add_argument("--preset", default="compact", help="model size: compact (default) or paper")
-    p.add_argument("--epochs", type=positive_int, default=15)
-    p.add_argument("--batch-size", type=positive_int, default=16)
-    p.add_argument("--lr", type=positive_float, default=3e-4)
+    p.add_argument("--epochs", type=int_range(1, 100_000), default=15)
+    p.add_argument("--batch-size", type=int_range(1, 65_536), default=16)
+    p.add_argument(
+        "--lr",
+        type=bounded(float, "a number > 0 and at most 10", low=0.0, high=10.0, strict_low=True),
+        default=3e-4,
+    )
     p.add_argument(
         "--alphas",
+        type=number_triple,
         default=None,
         metavar="A1,A2,A3",
         help="weights of log BCE, log Dice, log MSE (default 1,1,0.1)",
@@ -39,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=bounded(int, "an integer from 0 to 2**32 - 1", low=0, high=2**32 - 1),
         default=0,
     )
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--device", type=device, default="cpu", help="cpu or cuda")
     p.add_argument(
         "--precision",
         choices=("auto", "bf16", "fp32"),
@@ -51,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-val", type=positive_int, default=2000, help="validation samples per epoch"
     )
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
+    p.add_argument("--threads", type=workers_int, default=None, help="torch CPU threads")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument(
         "--set",
@@ -63,16 +71,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from sandreg._atomic import check_writable_folder
+    from sandreg.data.store import Dataset
     from sandreg.models.loss import DEFAULT_ALPHAS
+    from sandreg.models.sreg import PRESETS
     from sandreg.train.loop import TrainConfig, train
 
+    # everything that can be refused is refused before train() makes the output folder
+    out = check_writable_folder(args.out, "--out")
+    if args.resume and not (out / "last.pt").is_file():
+        raise OptionError(f"--resume: no checkpoint {out / 'last.pt'}")
+    overrides = _overrides(args.set)
+    size = dataclasses.replace(PRESETS.get(args.preset), **overrides).input_size
+    datasets = [(folder, Dataset.open(folder)) for folder in args.data]
+    for folder, ds in datasets:
+        shape = ds[0].occupied.shape if len(ds) else (size, size)
+        if shape != (size, size):
+            raise OptionError(
+                f"--data {folder}: its maps are {shape[1]}x{shape[0]} px, the model takes "
+                f"{size}x{size} (--set input_size={shape[0]} for square maps)"
+            )
     logging.getLogger("sandreg").setLevel(logging.INFO)
-    alphas = DEFAULT_ALPHAS
-    if args.alphas:
-        vals = tuple(float(v) for v in args.alphas.split(","))
-        if len(vals) != 3:
-            raise SystemExit("--alphas needs three comma-separated numbers")
-        alphas = (vals[0], vals[1], vals[2])
     cfg = TrainConfig(
         data=args.data,
         out=args.out,
@@ -80,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,
-        alphas=alphas,
+        alphas=args.alphas or DEFAULT_ALPHAS,
         seed=args.seed,
         device=args.device,
         precision=args.precision,
@@ -88,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         max_train=args.max_train,
         max_val=args.max_val,
         threads=args.threads,
-        model_overrides=_overrides(args.set),
+        model_overrides=overrides,
     )
     final = train(cfg, resume=args.resume)
     if final:
@@ -96,17 +117,50 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overrides(items: list[str]) -> dict[str, object]:
+def _overrides(items: list[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` for model init arguments: a known key, a value of its type
+    (integers >= 1, dropout in [0, 1), true/false for flags, [..] for channel lists)."""
+    import dataclasses
     import json
 
-    out: dict[str, object] = {}
+    from sandreg.models.sreg import SRegConfig
+
+    fields = {f.name: f for f in dataclasses.fields(SRegConfig)}
+    defaults = SRegConfig()
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set needs KEY=VALUE, got {item!r}")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise OptionError(f"--set: expected KEY=VALUE, got {item!r}")
+        if key not in fields:
+            raise OptionError(f"--set {key}: not a model argument (known: {', '.join(fields)})")
         try:
             parsed = json.loads(value.lower() if value.lower() in ("true", "false") else value)
         except json.JSONDecodeError:
             parsed = value
-        out[key.strip()] = tuple(parsed) if isinstance(parsed, list) else parsed
+        default = getattr(defaults, key)
+        parsed = tuple(parsed) if isinstance(parsed, list) else parsed
+        if not _fits(key, default, parsed):
+            raise OptionError(f"--set {key}: bad value {value!r} (default {default!r})")
+        out[key] = parsed
     return out
+
+
+def _fits(key: str, default: object, value: object) -> bool:
+    def count(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 2**20
+
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return count(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        return 0.0 <= value < 1.0 if key == "dropout" else math.isfinite(value)
+    if isinstance(default, tuple):
+        return (
+            isinstance(value, tuple) and len(value) == len(default) and all(count(v) for v in value)
+        )
+    return False

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 
@@ -39,3 +39,59 @@ positive_int = bounded(int, "an integer >= 1", low=1)
 nonneg_float = bounded(float, "a number >= 0", low=0.0)
 positive_float = bounded(float, "a number > 0", low=0.0, strict_low=True)
 unit_float = bounded(float, "a number in [0, 1]", low=0.0, high=1.0)
+
+
+def int_range(low: int, high: int) -> Callable[[str], Any]:
+    """An integer from ``low`` to ``high`` (the message spells the range out)."""
+    return bounded(int, f"an integer from {low:,} to {high:,}", low=low, high=high)
+
+
+workers_int = int_range(1, 1024)
+"""Processes or threads: more than 1024 is a typo, not a machine."""
+
+
+def device(text: str) -> str:
+    """``cpu``, ``cuda`` or ``cuda:N`` that this machine has (torch is imported only here)."""
+    from sandreg.errors import OptionError
+    from sandreg.models.runtime import check_device
+
+    try:
+        check_device(text)
+    except OptionError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def name_list(what: str, known: Callable[[], Sequence[str]]) -> Callable[[str], str]:
+    """A comma-separated list of at least one name, each among ``known()``."""
+
+    def parse(text: str) -> str:
+        names = [s.strip() for s in text.split(",") if s.strip()]
+        if not names:
+            raise argparse.ArgumentTypeError(f"expected at least one {what}, got {text!r}")
+        choices = list(known())
+        for name in names:
+            if name not in choices:
+                raise argparse.ArgumentTypeError(
+                    f"unknown {what} {name!r}; choose from: {', '.join(choices)}"
+                )
+        return ",".join(names)
+
+    parse.__name__ = f"list of {what}s"
+    return parse
+
+
+def number_triple(text: str) -> tuple[float, float, float]:
+    """Three comma-separated finite numbers >= 0, not all 0 (loss weights)."""
+    parts = [s.strip() for s in text.split(",")]
+    try:
+        values = [float(s) for s in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected three comma-separated numbers >= 0, got {text!r}"
+        )
+    if not any(values):
+        raise argparse.ArgumentTypeError(f"the three weights cannot all be 0, got {text!r}")
+    return values[0], values[1], values[2]

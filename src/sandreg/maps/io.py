@@ -107,6 +107,11 @@ def load_image(
     if not 0 < threshold <= 255:
         raise MapError(f"threshold must be in 1..255, got {threshold}")
     _check_unknown(unknown)
+    if unknown is not None and p.suffix.lower() != ".pgm":
+        raise MapError(
+            f"--unknown does not apply to {p.suffix} maps ({p}): they hold no unknown cells; "
+            "only ROS YAML maps and .pgm images do"
+        )
     grey = _read_grey(p)
     occupied = grey < threshold
     marked = grey == UNKNOWN_GREY if p.suffix.lower() == ".pgm" else None

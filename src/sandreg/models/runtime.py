@@ -114,7 +114,9 @@ def resolve_runtime(runtime: str, device: str, weights: str | os.PathLike[str] |
         if not on_cpu:
             raise OptionError(f"the onnx runtime runs on the CPU only, not on device {device!r}")
         if suffix == ".pt":
-            raise OptionError("the onnx runtime needs .onnx weights (see sandreg export-onnx)")
+            raise OptionError(
+                f"the onnx runtime needs .onnx weights, got {weights} (see sandreg export-onnx)"
+            )
         if not onnxruntime_available():
             raise OptionError("the onnx runtime needs onnxruntime (pip install onnxruntime)")
     if runtime == "torch" and suffix == ".onnx":

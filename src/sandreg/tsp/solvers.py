@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sandreg.errors import OptionError
 from sandreg.registry import Registry
 
 MAX_EXACT_GOALS = 13
@@ -129,7 +130,10 @@ def _solve_exact(w: NDArray[np.float64]) -> list[int]:
     """Held-Karp over subsets of goals 1..M-1 (vectorised over subsets)."""
     m = len(w)
     if m > MAX_EXACT_GOALS:
-        raise ValueError(f"the exact solver handles at most {MAX_EXACT_GOALS} goals, got {m}")
+        raise OptionError(
+            f"tour method 'exact' handles at most {MAX_EXACT_GOALS} goals, got {m} "
+            "(use lkh or fast-tsp)"
+        )
     if m <= 3:
         return list(range(m))
     n = m - 1  # cities 1..m-1 are bits 0..n-1
