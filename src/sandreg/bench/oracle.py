@@ -32,8 +32,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.geometry.oracle import VisibilityGraph
-
 Grid = NDArray[np.bool_]
 
 
@@ -129,10 +127,9 @@ def make_map(name: str, seed: int = 0) -> Grid:
 
 def pick_goals(occ: Grid, m: int, seed: int) -> NDArray[np.float64]:
     """``m`` pixel centres in the largest free component."""
-    vg = VisibilityGraph.build(occ)
     from sandreg.geometry.oracle import _free_components
 
-    label = _free_components(vg.occupied)
+    label = _free_components(np.ascontiguousarray(occ, dtype=np.bool_))
     counts = np.bincount(label[label >= 0])
     cells = np.argwhere(label == int(np.argmax(counts)))
     rng = np.random.default_rng(seed)
@@ -310,6 +307,7 @@ def _bench_map(
     tmp: Path,
     log: Callable[[str], None],
 ) -> dict[str, Any]:
+    from sandreg.geometry.oracle import VisibilityGraph
     from sandreg.maps.occupancy import OccupancyMap
     from sandreg.planners import plan_tour
 

@@ -6,31 +6,47 @@ import argparse
 import sys
 
 from sandreg import _json as strict_json
-from sandreg.cli.types import bounded, positive_float, positive_int
+from sandreg.cli.types import bounded, int_range, name_list, workers_int
 from sandreg.errors import OptionError
 
 HELP = "benchmarks (medians, side-by-side ratios) as tables and JSON"
+COUNT = int_range(1, 10_000)
+
+
+def _scenario_names() -> list[str]:
+    from sandreg.scenarios import list_scenarios
+
+    return list_scenarios()
+
+
+SCENARIOS = name_list("scenario", _scenario_names)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
     pl = sub.add_parser("planners", help="single-query planners (and OMPL's RRT* if installed)")
-    pl.add_argument("--scenarios", default="simple,complex")
-    pl.add_argument("--queries", type=positive_int, default=5, help="goal pairs per scenario")
-    pl.add_argument("--seeds", type=positive_int, default=5)
+    pl.add_argument("--scenarios", type=SCENARIOS, default="simple,complex")
+    pl.add_argument("--queries", type=COUNT, default=5, help="goal pairs per scenario")
+    pl.add_argument("--seeds", type=COUNT, default=5)
     pl.add_argument(
         "--budget",
         type=bounded(int, "an integer from 1 to 5,000,000", low=1, high=5_000_000),
         default=2000,
         help="samples per run",
     )
-    pl.add_argument("--step-size", type=positive_float, default=8.0)
+    pl.add_argument(
+        "--step-size",
+        type=bounded(
+            float, "a number > 0 and at most 4096 (px)", low=0, high=4096, strict_low=True
+        ),
+        default=8.0,
+    )
     pl.add_argument("--no-ompl", action="store_true", help="skip OMPL even if installed")
     pl.add_argument("--json", default="bench-planners.json", metavar="OUT")
     pl.set_defaults(_action=_planners)
     sr = sub.add_parser("sreg", help="the S&Reg planner end to end: costs, stages, processes")
-    sr.add_argument("--scenarios", default="simple,complex,complex-24")
-    sr.add_argument("--seeds", type=positive_int, default=20)
+    sr.add_argument("--scenarios", type=SCENARIOS, default="simple,complex,complex-24")
+    sr.add_argument("--seeds", type=COUNT, default=20)
     sr.add_argument("--no-processes", action="store_true", help="skip the whole-process timings")
     sr.add_argument(
         "--many-goals",
@@ -43,23 +59,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pp = sub.add_parser(
         "paper", help="the paper's experiments: Table I, Figs. 9-12, with the optimum"
     )
-    pp.add_argument("--runs", type=positive_int, default=20, help="runs per algorithm (20)")
+    pp.add_argument("--runs", type=COUNT, default=20, help="runs per algorithm (20)")
     pp.add_argument("--out", default="bench-paper", metavar="DIR", help="output folder")
     pp.add_argument("--quick", action="store_true", help="2 runs, sweep of 4 and 8 goals")
     pp.add_argument(
-        "--workers", type=positive_int, default=None, help="processes (default: the CPUs)"
+        "--workers", type=workers_int, default=None, help="processes (default: the CPUs)"
     )
     pp.set_defaults(_action=_paper)
-    from sandreg.bench.oracle import MAPS
+    from sandreg.bench.oracle import MAPS  # no numba: the map makers are plain NumPy
 
     orc = sub.add_parser("oracle", help="the exact oracle on large cluttered maps, with peers")
     orc.add_argument(
-        "--maps", default=",".join(MAPS), help=f"comma-separated, from: {', '.join(MAPS)}"
+        "--maps",
+        type=name_list("map", lambda: list(MAPS)),
+        default=",".join(MAPS),
+        help=f"comma-separated, from: {', '.join(MAPS)}",
     )
     orc.add_argument(
         "--goals", type=bounded(int, "an integer from 2 to 50", low=2, high=50), default=12
     )
-    orc.add_argument("--repeats", type=positive_int, default=3)
+    orc.add_argument("--repeats", type=int_range(1, 100), default=3)
     orc.add_argument("--no-peers", action="store_true", help="the oracle only")
     orc.add_argument("--json", default="bench-oracle.json", metavar="OUT")
     orc.set_defaults(_action=_oracle)
@@ -67,15 +86,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _oracle(args: argparse.Namespace) -> int:
     from sandreg._atomic import check_writable
-    from sandreg.bench.oracle import MAPS, bench_oracle, format_table
+    from sandreg.bench.oracle import bench_oracle, format_table
 
     check_writable(args.json)
-    names = [n.strip() for n in args.maps.split(",") if n.strip()]
-    unknown = [n for n in names if n not in MAPS]
-    if unknown or not names:
-        raise OptionError(
-            f"--maps: unknown map {', '.join(unknown) or '(none)'}; choose from {', '.join(MAPS)}"
-        )
+    names = args.maps.split(",")
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
     doc = bench_oracle(
         names, goals=args.goals, repeats=args.repeats, peers=not args.no_peers, log=log
@@ -141,6 +155,7 @@ def _planners(args: argparse.Namespace) -> int:
 def _paper(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from sandreg._atomic import check_writable_folder
     from sandreg.bench.paper import run_paper, summary_markdown
     from sandreg.errors import OutputError
 
@@ -149,6 +164,7 @@ def _paper(args: argparse.Namespace) -> int:
         raise OutputError(f"--out {out} exists and is not a folder")
     if not out.resolve().parent.is_dir():
         raise OutputError(f"--out {out}: folder {out.resolve().parent} does not exist")
+    check_writable_folder(out, "--out")
     doc = run_paper(out, runs=args.runs, quick=args.quick, workers=args.workers)
     print(summary_markdown(doc))
     print(f"wrote {out}/ (records.json, records.csv, summary.md, fig9-fig12 PNGs)")

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
+from typing import Any
 
-from sandreg.cli.types import bounded, positive_float, positive_int
+from sandreg.cli.types import bounded, device, int_range, number_triple, positive_int, workers_int
+from sandreg.errors import OptionError
 
 HELP = "train the S&Reg network (checkpoint every epoch, --resume)"
 
@@ -27,11 +30,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # The settings default to None here: a fresh run fills in TrainConfig's defaults, a
     # --resume the values recorded in last.pt (an option given that differs is refused).
     p.add_argument("--preset", default=None, help="model size: compact (default) or paper")
-    p.add_argument("--epochs", type=positive_int, default=None, help="(default 15)")
-    p.add_argument("--batch-size", type=positive_int, default=None, help="(default 16)")
-    p.add_argument("--lr", type=positive_float, default=None, help="(default 3e-4)")
+    p.add_argument("--epochs", type=int_range(1, 100_000), default=None, help="(default 15)")
+    p.add_argument("--batch-size", type=int_range(1, 65_536), default=None, help="(default 16)")
+    p.add_argument(
+        "--lr",
+        type=bounded(float, "a number > 0 and at most 10", low=0.0, high=10.0, strict_low=True),
+        default=None,
+        help="(default 3e-4)",
+    )
     p.add_argument(
         "--alphas",
+        type=number_triple,
         default=None,
         metavar="A1,A2,A3",
         help="weights of log BCE, log Dice, log MSE (default 1,1,0.1)",
@@ -42,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="(default 0)",
     )
-    p.add_argument("--device", default=None, help="cpu (default) or cuda")
+    p.add_argument("--device", type=device, default=None, help="cpu (default) or cuda")
     p.add_argument(
         "--precision",
         choices=("auto", "bf16", "fp32"),
@@ -64,7 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="validation samples per epoch (default 2000)",
     )
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
+    p.add_argument("--threads", type=workers_int, default=None, help="torch CPU threads")
     p.add_argument(
         "--resume",
         action="store_true",
@@ -82,8 +91,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from sandreg._atomic import check_writable_folder
+    from sandreg.data.store import Dataset
+    from sandreg.models.sreg import PRESETS
     from sandreg.train.loop import TrainConfig, recorded_config, train
 
+    # everything that can be refused is refused before train() makes the output folder
+    out = check_writable_folder(args.out, "--out")
+    if args.resume and not (out / "last.pt").is_file():
+        raise OptionError(f"--resume: no checkpoint {out / 'last.pt'}")
+    overrides = _overrides(args.set)
+    recorded = recorded_config(args.out) if args.resume else None
+    base = TrainConfig.from_dict(recorded).to_dict() if recorded else {}
+    preset = args.preset or base.get("preset") or "compact"
+    model = {**(base.get("model_overrides") or {}), **overrides}
+    size = dataclasses.replace(PRESETS.get(preset), **model).input_size
+    for folder in args.data:
+        ds = Dataset.open(folder)
+        shape = ds[0].occupied.shape if len(ds) else (size, size)
+        if shape != (size, size):
+            raise OptionError(
+                f"--data {folder}: its maps are {shape[1]}x{shape[0]} px, the model takes "
+                f"{size}x{size} (--set input_size={shape[0]} for square maps)"
+            )
     logging.getLogger("sandreg").setLevel(logging.INFO)
     given: dict[str, object] = {
         k: getattr(args, k)
@@ -103,14 +135,9 @@ def run(args: argparse.Namespace) -> int:
         if getattr(args, k) is not None
     }
     if args.alphas:
-        vals = tuple(float(v) for v in args.alphas.split(","))
-        if len(vals) != 3:
-            raise SystemExit("--alphas needs three comma-separated numbers")
-        given["alphas"] = (vals[0], vals[1], vals[2])
+        given["alphas"] = tuple(float(v) for v in args.alphas)
     if args.set:
-        given["model_overrides"] = _overrides(args.set)
-    recorded = recorded_config(args.out) if args.resume else None
-    base = TrainConfig.from_dict(recorded).to_dict() if recorded else {}
+        given["model_overrides"] = overrides
     base.update(given, data=args.data, out=args.out)
     cfg = TrainConfig.from_dict(base)
     final = train(cfg, resume=args.resume)
@@ -119,17 +146,50 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overrides(items: list[str]) -> dict[str, object]:
+def _overrides(items: list[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` for model init arguments: a known key, a value of its type
+    (integers >= 1, dropout in [0, 1), true/false for flags, [..] for channel lists)."""
+    import dataclasses
     import json
 
-    out: dict[str, object] = {}
+    from sandreg.models.sreg import SRegConfig
+
+    fields = {f.name: f for f in dataclasses.fields(SRegConfig)}
+    defaults = SRegConfig()
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set needs KEY=VALUE, got {item!r}")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise OptionError(f"--set: expected KEY=VALUE, got {item!r}")
+        if key not in fields:
+            raise OptionError(f"--set {key}: not a model argument (known: {', '.join(fields)})")
         try:
             parsed = json.loads(value.lower() if value.lower() in ("true", "false") else value)
         except json.JSONDecodeError:
             parsed = value
-        out[key.strip()] = tuple(parsed) if isinstance(parsed, list) else parsed
+        default = getattr(defaults, key)
+        parsed = tuple(parsed) if isinstance(parsed, list) else parsed
+        if not _fits(key, default, parsed):
+            raise OptionError(f"--set {key}: bad value {value!r} (default {default!r})")
+        out[key] = parsed
     return out
+
+
+def _fits(key: str, default: object, value: object) -> bool:
+    def count(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 2**20
+
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return count(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        return 0.0 <= value < 1.0 if key == "dropout" else math.isfinite(value)
+    if isinstance(default, tuple):
+        return (
+            isinstance(value, tuple) and len(value) == len(default) and all(count(v) for v in value)
+        )
+    return False
