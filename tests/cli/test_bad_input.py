@@ -106,7 +106,7 @@ CASES: list[tuple[list[str], str]] = [
     (["plan", "--scenario", "simple", "--planner", "sff", "--step-size", "inf"], "--step-size"),
     ([*PLAN, "--time-limit", "0"], "--time-limit"),
     ([*PLAN, "--time-limit", "nan"], "--time-limit"),
-    ([*PLAN, "--time-limit", "1"], "--time-limit"),
+    ([*SREG, "--time-limit", "1"], "--time-limit"),  # sreg takes no time limit
     ([*SREG, "--k", "-0.1"], "--k"),
     ([*SREG, "--k", "1.5"], "--k"),
     ([*SREG, "--k", "nan"], "--k"),

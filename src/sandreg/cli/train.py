@@ -108,8 +108,8 @@ def run(args: argparse.Namespace) -> int:
     preset = args.preset or base.get("preset") or "compact"
     model = {**(base.get("model_overrides") or {}), **overrides}
     size = dataclasses.replace(PRESETS.get(preset), **model).input_size
-    for folder in args.data:
-        ds = Dataset.open(folder)
+    datasets = [(folder, Dataset.open(folder)) for folder in args.data]
+    for folder, ds in datasets:
         shape = ds[0].occupied.shape if len(ds) else (size, size)
         if shape != (size, size):
             raise OptionError(
