@@ -1,6 +1,8 @@
 """Build hook: compile the numba kernels into the package while it is built (see
 ``src/sandreg/_warmup.py``), so that the first run after ``pip install .`` loads them instead
-of spending seconds compiling.  A failure here only costs that head start, never the build."""
+of spending seconds compiling, and build the ahead-of-time extension ``sandreg._aot`` that
+small jobs load without numba (``src/sandreg/_aot_build.py``; needs a C compiler).  A failure
+here only costs that head start, never the build."""
 
 from __future__ import annotations
 
@@ -26,6 +28,17 @@ class BuildPyWithKernels(build_py):
             )
         except (OSError, subprocess.SubprocessError) as exc:
             print(f"sandreg: kernels not precompiled ({exc}); they compile on first use")
+        # the ahead-of-time extension small jobs load without numba (sandreg._kernels)
+        target = os.path.join(os.path.abspath(self.build_lib), "sandreg")
+        try:
+            subprocess.run(
+                [sys.executable, "-m", "sandreg._aot_build", target],
+                env=env,
+                check=True,
+                timeout=900,
+            )
+        except (OSError, subprocess.SubprocessError) as exc:
+            print(f"sandreg: no ahead-of-time kernels ({exc}); numba runs every job")
 
 
 setup(cmdclass={"build_py": BuildPyWithKernels})

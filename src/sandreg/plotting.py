@@ -17,23 +17,23 @@ from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import TourResult
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _subplots(*args: Any, **kwargs: Any) -> tuple[Any, Any]:
+    """A figure on the Agg canvas and its axes, without pyplot (0.1 s less to import, and no
+    global figure state to leak)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    figsize = kwargs.pop("figsize", None)
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*args, **kwargs)
 
-    return plt
 
-
-def _save(plt: Any, fig: Any, path: str | os.PathLike[str], *, dpi: int) -> None:
-    """Lay out, write the PNG atomically, and close the figure (also on an error)."""
-    try:
-        fig.tight_layout()
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-    finally:
-        plt.close(fig)
+def _save(fig: Any, path: str | os.PathLike[str], *, dpi: int) -> None:
+    """Lay out and write the PNG atomically."""
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
 
 
 def _crop_to_known(ax: Any, occupancy: OccupancyMap, result: TourResult) -> None:
@@ -127,30 +127,82 @@ def save_tour_image(
     path: str | os.PathLike[str],
     *,
     title: str | None = None,
-    dpi: int = 150,
+    max_side: int = 900,
 ) -> None:
-    """Write a PNG of the map, the numbered goals and the closed path (atomically)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 6 * occupancy.height / occupancy.width))
-    try:
-        draw_map(ax, occupancy)
-        for region in result.extras.get("regions", []):
-            draw_region(ax, region, occupancy.shape)
-        draw_leg_regions(ax, result, occupancy)
-        draw_tour(ax, result)
-        draw_goals(ax, result.goals)
-        if title is None:
-            status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
-            name = result.planner + (f" ({result.variant})" if result.variant else "")
-            title = f"{name}: {status}, order {'-'.join(map(str, result.order))}"
-            if result.fallback_legs:
-                title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
-        ax.set_title(title, fontsize=8)
-        _crop_to_known(ax, occupancy, result)
-    except BaseException:
-        plt.close(fig)
-        raise
-    _save(plt, fig, path, dpi=dpi)
+    """Write a PNG of the map, the numbered goals and the closed path (atomically).
+
+    Drawn with Pillow alone (matplotlib's import is 0.3 s of a small plan's wait): obstacles
+    black, free white, unknown grey; each leg's predicted region tinted under the path; the
+    path orange, legs that needed a fallback dashed magenta; goals red with their numbers.
+    Maps with unknown space are cropped to the known part and the goals.
+    """
+    from PIL import Image, ImageDraw
+
+    h, w = occupancy.shape
+    grey = np.where(occupancy.occupied, 0, 255).astype(np.uint8)
+    rgb = np.repeat(grey[..., None], 3, axis=2).astype(np.float64)
+    if occupancy.unknown is not None:
+        rgb[occupancy.unknown] = 170.0
+    palette = [(31, 120, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75)]
+    free = occupancy.free
+    for k, (_, _, region) in enumerate(result.extras.get("leg_regions", [])):
+        mask = np.asarray(region, dtype=bool) & free
+        rgb[mask] = 0.7 * rgb[mask] + 0.3 * np.array(palette[k % len(palette)])
+    for region in result.extras.get("regions", []):
+        alpha = 0.5 * np.clip(np.asarray(region, dtype=np.float64), 0.0, 1.0)[..., None]
+        rgb = (1 - alpha) * rgb + alpha * np.array([204.0, 0.0, 0.0])
+    x0, y0, x1, y1 = 0.0, 0.0, float(w), float(h)
+    if occupancy.unknown is not None and (~occupancy.unknown).any():
+        rows, cols = np.nonzero(~occupancy.unknown)
+        pad = 0.02 * max(h, w)
+        xs = np.concatenate([cols, cols + 1, result.goals[:, 0]])
+        ys = np.concatenate([rows, rows + 1, result.goals[:, 1]])
+        x0, y0 = max(0.0, xs.min() - pad), max(0.0, ys.min() - pad)
+        x1, y1 = min(float(w), xs.max() + pad), min(float(h), ys.max() + pad)
+    c0, r0, c1, r1 = int(x0), int(y0), int(np.ceil(x1)), int(np.ceil(y1))
+    scale = max(1.0, min(4.0, max_side / max(c1 - c0, r1 - r0)))
+    size = (max(1, round((c1 - c0) * scale)), max(1, round((r1 - r0) * scale)))
+    band = 18
+    canvas = Image.new("RGB", (size[0], size[1] + band), "white")
+    crop = Image.fromarray(rgb[r0:r1, c0:c1].round().astype(np.uint8))
+    canvas.paste(crop.resize(size, Image.Resampling.NEAREST), (0, band))
+    draw = ImageDraw.Draw(canvas)
+
+    def px(points: NDArray[np.float64]) -> list[tuple[float, float]]:
+        return [((x - c0) * scale, (y - r0) * scale + band) for x, y in points]
+
+    lw = max(2, round(scale * 0.8))
+    if len(result.path):
+        draw.line(px(result.path), fill=(255, 127, 14), width=lw, joint="curve")
+    flagged = {(r.start, r.end) for r in result.fallback_legs}
+    for (a, b), leg in zip(itertools.pairwise(result.order), result.legs, strict=False):
+        if (a, b) in flagged and len(leg) > 1:
+            pts = px(leg)
+            for p, q in itertools.pairwise(pts):  # dashed: every other piece of 6 px
+                n = max(1, int(np.hypot(q[0] - p[0], q[1] - p[1]) // 6))
+                for k in range(0, n, 2):
+                    t0, t1 = k / n, min(1.0, (k + 1) / n)
+                    draw.line(
+                        [
+                            (p[0] + (q[0] - p[0]) * t0, p[1] + (q[1] - p[1]) * t0),
+                            (p[0] + (q[0] - p[0]) * t1, p[1] + (q[1] - p[1]) * t1),
+                        ],
+                        fill=(255, 0, 255),
+                        width=lw + 1,
+                    )
+    rad = max(4.0, 2.5 * scale)
+    for k, (x, y) in enumerate(px(result.goals)):
+        draw.ellipse([x - rad, y - rad, x + rad, y + rad], fill=(214, 39, 40), outline="white")
+        draw.text((x + rad + 1, y - rad - 2), str(k), fill=(31, 119, 180))
+    if title is None:
+        status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
+        name = result.planner + (f" ({result.variant})" if result.variant else "")
+        title = f"{name}: {status}, order {'-'.join(map(str, result.order))}"
+        if result.fallback_legs:
+            title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
+    draw.text((4, 3), title, fill="black")
+    with atomic_path(path, suffix=".png") as tmp:
+        canvas.save(tmp, format="PNG")
 
 
 def save_sample_grid(
@@ -165,12 +217,11 @@ def save_sample_grid(
 
     Each sample takes one column block: its RGB input above its label (and prediction).
     """
-    plt = _pyplot()
     rows_per = 2 if predictions is None else 3
     n = len(samples)
     cols = min(columns, n)
     blocks = (n + cols - 1) // cols
-    fig, axs = plt.subplots(
+    fig, axs = _subplots(
         blocks * rows_per, cols, figsize=(1.6 * cols, 1.6 * blocks * rows_per), squeeze=False
     )
     for ax in axs.ravel():
@@ -186,7 +237,7 @@ def save_sample_grid(
             rgba[..., 0] = 0.6
             rgba[..., 3] = np.clip(predictions[k], 0, 1) * 0.8
             axs[b * rows_per + 2, c].imshow(rgba, interpolation="nearest")
-    _save(plt, fig, path, dpi=dpi)
+    _save(fig, path, dpi=dpi)
 
 
 def save_histogram(
@@ -197,13 +248,12 @@ def save_histogram(
     xlabel: str,
     bins: int = 50,
 ) -> None:
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5, 3.2))
+    fig, ax = _subplots(figsize=(5, 3.2))
     ax.hist(values, bins=bins, color="tab:blue", alpha=0.85)
     ax.set_title(title, fontsize=9)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("samples")
-    _save(plt, fig, path, dpi=110)
+    _save(fig, path, dpi=110)
 
 
 def save_length_scatter(
@@ -216,8 +266,7 @@ def save_length_scatter(
     mse_euclidean: float,
 ) -> None:
     """Paper Fig. 7: estimated against true length, with the y = x line."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = _subplots(figsize=(5, 5))
     ax.scatter(
         exact,
         euclidean,
@@ -234,7 +283,7 @@ def save_length_scatter(
     ax.set_xlabel("exact length (px)")
     ax.set_ylabel("estimated length (px)")
     ax.legend(fontsize=8, loc="upper left")
-    _save(plt, fig, path, dpi=120)
+    _save(fig, path, dpi=120)
 
 
 def save_bench_boxes(
@@ -247,9 +296,8 @@ def save_bench_boxes(
 ) -> None:
     """Box plots per scenario (one panel each) and algorithm; failed runs counted under
     each box, the exact optimum (``reference``) as a dashed line (paper Figs. 10, 11)."""
-    plt = _pyplot()
     scenarios = list(data)
-    fig, axs = plt.subplots(1, len(scenarios), figsize=(4.2 * len(scenarios), 4), squeeze=False)
+    fig, axs = _subplots(1, len(scenarios), figsize=(4.2 * len(scenarios), 4), squeeze=False)
     for ax, s in zip(axs[0], scenarios):
         labels = list(data[s])
         values = [data[s][a] if data[s][a] else [np.nan] for a in labels]
@@ -266,14 +314,13 @@ def save_bench_boxes(
             ax.legend(fontsize=7)
         ax.set_title(s, fontsize=9)
         ax.set_ylabel(ylabel)
-    _save(plt, fig, path, dpi=110)
+    _save(fig, path, dpi=110)
 
 
 def save_bench_sweep(path: str | os.PathLike[str], series: dict[str, list[dict[str, Any]]]) -> None:
     """Cost / optimum and time against the number of goals, medians with IQR bands; goal
     counts with failed runs are marked with their count (paper Fig. 12)."""
-    plt = _pyplot()
-    fig, (ac, at) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ac, at) = _subplots(1, 2, figsize=(10, 4))
     for name, pts in series.items():
         x = np.array([p["goals"] for p in pts], dtype=float)
         for ax, key in ((ac, "cost"), (at, "time")):
@@ -297,7 +344,7 @@ def save_bench_sweep(path: str | os.PathLike[str], series: dict[str, list[dict[s
     for ax in (ac, at):
         ax.set_xlabel("goals")
         ax.legend(fontsize=7)
-    _save(plt, fig, path, dpi=110)
+    _save(fig, path, dpi=110)
 
 
 def save_bench_paths(
@@ -307,9 +354,8 @@ def save_bench_paths(
     ],
 ) -> None:
     """One closed path per algorithm (columns) and scenario (rows) (paper Fig. 9)."""
-    plt = _pyplot()
     cols = max(len(r[2]) for r in rows.values())
-    fig, axs = plt.subplots(len(rows), cols, figsize=(2.6 * cols, 2.7 * len(rows)), squeeze=False)
+    fig, axs = _subplots(len(rows), cols, figsize=(2.6 * cols, 2.7 * len(rows)), squeeze=False)
     for i, (scenario, (occupancy, goals, paths)) in enumerate(rows.items()):
         for j, (name, p) in enumerate(paths.items()):
             ax = axs[i, j]
@@ -323,4 +369,4 @@ def save_bench_paths(
                 title = f"{name}\n{scenario}: failed"
             ax.scatter(goals[:, 0], goals[:, 1], s=12, c="tab:red", zorder=5)
             ax.set_title(title, fontsize=7)
-    _save(plt, fig, path, dpi=100)
+    _save(fig, path, dpi=100)

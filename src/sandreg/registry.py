@@ -43,7 +43,13 @@ class Registry(Generic[T]):
         self._lazy: dict[str, str] = {}
 
     def add(self, name: str, obj: T) -> T:
-        """Register ``obj`` under ``name`` (a name may be registered once)."""
+        """Register ``obj`` under ``name`` (a name may be registered once).
+
+        A lazy entry's own module may register it as it is imported.
+        """
+        lazy = self._lazy.get(name)
+        if lazy is not None and lazy.split(":")[0] == getattr(obj, "__module__", None):
+            del self._lazy[name]
         if name in self._entries or name in self._lazy:
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._entries[name] = obj

@@ -14,7 +14,6 @@ from typing import Any
 from sandreg._atomic import signals_deferred
 from sandreg._killpoint import kill_point
 from sandreg.data._reaper import start_reaper
-from sandreg.data.cemp import CempSplit, UnreachableCase
 from sandreg.data.generate import GENERATOR_VERSION, GeneratorConfig, make_sample
 from sandreg.data.sample import DEFAULT_BAND_PX, Sample
 from sandreg.data.store import (
@@ -147,6 +146,8 @@ def _sigterm_handler() -> Any:
 def _samples_of(
     kind: str, first: int, count: int, spec: dict[str, Any]
 ) -> tuple[list[Sample], list[dict[str, Any]]]:
+    from sandreg.data.cemp import CempSplit, UnreachableCase
+
     if kind == "generate":
         config = GeneratorConfig.from_dict(spec["config"])
         return [make_sample(first + k, spec["seed"], config) for k in range(count)], []
@@ -245,6 +246,8 @@ def export_cemp(
 
     Sample k is the k-th case in file-number order; splits follow the usual index rule.
     """
+    from sandreg.data.cemp import CempSplit
+
     split = CempSplit(split_folder)
     n = len(split)
     params = {

@@ -14,7 +14,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from sandreg.data.sample import DEFAULT_BAND_PX, GOAL_RADIUS_PX, Sample, band_mask
 from sandreg.geometry.oracle import VisibilityGraph
@@ -103,6 +102,8 @@ def free_points_with_clearance(
     occ: np.ndarray, clearance: float, n: int, rng: np.random.Generator
 ) -> np.ndarray:
     """Up to ``n`` distinct pixel centres at least ``clearance`` px from obstacles and edges."""
+    from scipy import ndimage
+
     dist = ndimage.distance_transform_edt(~np.pad(occ, 1, constant_values=True))[1:-1, 1:-1]
     rows, cols = np.nonzero(dist >= clearance + 0.5)
     if len(rows) == 0:

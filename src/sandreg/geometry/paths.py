@@ -21,7 +21,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg.geometry.segments import FIXED_SCALE, path_length, segment_free, segment_free_fixed
+from sandreg.geometry._segjit import segment_free_fixed
+from sandreg.geometry.segments import FIXED_SCALE, path_length, segment_free
 
 
 def snap(points: ArrayLike) -> NDArray[np.float64]:

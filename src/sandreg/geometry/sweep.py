@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sandreg.geometry.segments import FIXED_SCALE, segment_free_fixed
+from sandreg.geometry._segjit import FIXED_SCALE, segment_free_fixed
 
 # the eight octants as (major x, major y, minor x, minor y) unit vectors
 _OCTANTS = np.array(

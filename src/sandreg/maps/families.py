@@ -21,7 +21,6 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from sandreg.registry import Registry
 
@@ -39,6 +38,8 @@ def generate_map(name: str, rng: np.random.Generator, size: int = 256) -> NDArra
 
 
 def keep_largest_component(occ: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    from scipy import ndimage
+
     labels, n = ndimage.label(~occ)
     if n <= 1:
         return occ
@@ -124,6 +125,8 @@ def gaps(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
 
 @register_family("gaps_and_blocks")
 def gaps_and_blocks(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    from scipy import ndimage
+
     occ = np.zeros((size, size), dtype=bool)
     gap_mask = _gapped_walls(occ, rng, walls=(1, 3), thick=(5, 10), n_gaps=(1, 4), gap=(10, 30))
     keep_clear = ndimage.binary_dilation(gap_mask, iterations=_s(size, 6))

@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
 
 from sandreg.geometry import segments
 
@@ -159,8 +158,10 @@ class OccupancyMap:
         Two free pixels that touch only diagonally are not connected: the segment rules
         forbid passing through such a pinch point.
         """
-        labels, _ = ndimage.label(self.free, structure=ndimage.generate_binary_structure(2, 1))
-        return labels.astype(np.int32)
+        from sandreg._kernels import kernels
+
+        grid = np.ascontiguousarray(self.occupied, dtype=np.bool_)
+        return (kernels().free_components(grid) + 1).astype(np.int32)
 
     def component_of(self, point: ArrayLike) -> int:
         """Label of the free component holding ``point`` (0 when it is in no free pixel).
@@ -216,6 +217,8 @@ class OccupancyMap:
         if radius_px == 0:
             return self
         padded = np.pad(self.occupied, 1, constant_values=True)
+        from scipy import ndimage
+
         touching = ndimage.binary_dilation(padded, structure=np.ones((3, 3), dtype=bool))
         dist = ndimage.distance_transform_edt(~touching)[1:-1, 1:-1]
         # strictly closer than the radius is too close (1e-9: 0.3 m / 0.1 m is 2.9999...)

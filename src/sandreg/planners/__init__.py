@@ -1,8 +1,5 @@
 """Multi-goal planners behind one interface, and their registry."""
 
-from sandreg.planners import baselines as _baselines  # noqa: F401  (registers baselines)
-from sandreg.planners import oracle as _oracle  # noqa: F401  (registers "oracle")
-from sandreg.planners import sff as _sff  # noqa: F401  (registers "sff")
 from sandreg.planners.api import plan_tour
 from sandreg.planners.base import (
     PLANNERS,
@@ -14,7 +11,12 @@ from sandreg.planners.base import (
     register_planner,
 )
 
-# S&Reg needs a network runtime: its module is imported when "sreg" is first asked for
+# Each planner's module is imported when it is first asked for: S&Reg needs a network
+# runtime, the sampling planners numba, and `sandreg plan --planner oracle` neither.
+PLANNERS.add_lazy("oracle", "sandreg.planners.oracle:OraclePlanner")
+PLANNERS.add_lazy("all-pairs-rrt-star", "sandreg.planners.baselines:AllPairsRRTStar")
+PLANNERS.add_lazy("euclidean-rrt-star", "sandreg.planners.baselines:EuclideanRRTStar")
+PLANNERS.add_lazy("sff", "sandreg.planners.sff:SpaceFillingForest")
 PLANNERS.add_lazy("sreg", "sandreg.planners.sreg:SRegPlanner")
 
 __all__ = [

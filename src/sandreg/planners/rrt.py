@@ -26,7 +26,8 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg.errors import GoalError
-from sandreg.geometry.segments import FIXED_SCALE, path_length, segment_free_fixed
+from sandreg.geometry._segjit import segment_free_fixed
+from sandreg.geometry.segments import FIXED_SCALE, path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.sampling import GoalBiasedSampler, Sampler, UniformSampler
 from sandreg.registry import Registry
