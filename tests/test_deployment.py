@@ -75,6 +75,9 @@ def test_version_and_plan_as_a_user_of_a_read_only_install(install: Path) -> Non
     r = _run(install, "plan", "--scenario", "simple", "--planner", "oracle")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "order" in r.stdout and "Traceback" not in r.stderr
+    # a planner that runs numba's kernels (the oracle on a small map may need none of them)
+    r = _run(install, "plan", "--scenario", "simple", "--planner", "sff")
+    assert r.returncode == 0 and "order" in r.stdout, r.stderr[-2000:]
     caches = list((install / "tmp").glob("sandreg-numba-*"))
     assert len(caches) == 1 and any(caches[0].rglob("*.nbi"))  # the kernels were cached
     assert (caches[0].stat().st_mode & 0o777) == 0o700  # private to the user
@@ -92,8 +95,9 @@ def test_no_writable_folder_at_all_compiles_uncached(install: Path) -> None:
             ).stdout
         )
         (tmpdir / f"sandreg-numba-{uid}").write_text("not a folder")  # owned by another user
-        r = _run(install, "plan", "--scenario", "simple", "--planner", "oracle", tmpdir=tmpdir)
-        assert r.returncode == 0 and "order" in r.stdout, r.stderr[-2000:]
+        for planner in ("oracle", "sff"):  # the AOT kernels, then numba's
+            r = _run(install, "plan", "--scenario", "simple", "--planner", planner, tmpdir=tmpdir)
+            assert r.returncode == 0 and "order" in r.stdout, r.stderr[-2000:]
         assert sorted(p.name for p in tmpdir.iterdir()) == [f"sandreg-numba-{uid}"]
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)

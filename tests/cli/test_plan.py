@@ -403,3 +403,20 @@ def test_a_bare_pgm_with_unknown_grey_warns_and_unknown_decides(tmp_path) -> Non
     assert r.returncode == 0 and "unknown grey (205)" in r.stderr
     r = sandreg("plan", "--map", pgm, "--unknown", "occupied", *goals)
     assert r.returncode == 2 and "unknown space" in r.stderr and "205" not in r.stderr
+
+
+def test_oracle_time_limit_fails_with_a_message_and_never_answers_inexactly(tmp_path) -> None:
+    """A cluttered 512 px map (~78k corners) cannot be solved in 1 ms: exit 1, the reason."""
+    from sandreg.bench.oracle import make_map, pick_goals
+
+    occ = make_map("random-512")
+    np.save(tmp_path / "m.npy", occ)
+    goals = ";".join(f"{x},{y}" for x, y in pick_goals(occ, 4, 0))
+    args = ["plan", "--map", str(tmp_path / "m.npy"), "--goals", goals, "--planner", "oracle"]
+    r = sandreg(*args, "--time-limit", "0.001", "--json", str(tmp_path / "o.json"))
+    assert r.returncode == 1, r.stderr
+    assert "time limit of 0.001 s" in r.stdout + r.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["success"] is False and doc["path"] == []
+    r = sandreg(*args, "--time-limit", "60")  # the same map with time to spare
+    assert r.returncode == 0, r.stderr

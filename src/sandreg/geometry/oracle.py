@@ -234,6 +234,8 @@ class VisibilityGraph:
                 idx_p[ptr_p[a] : ptr_p[b]],
             )
 
+        if n_chunks == 1:
+            return run(0)  # small maps: no pool to start
         parts: list[NDArray[np.int64]] = []
         done = 0
         with ThreadPoolExecutor(max_workers=self._workers()) as pool:
@@ -257,9 +259,11 @@ class VisibilityGraph:
         self, *, progress: Progress | None = None, time_limit: float | None = None
     ) -> NDArray[np.int64]:
         """Every taut visible corner pair ``(i, j)``, ``i < j`` (the whole graph; cached)."""
+        return self._edges(_Clock(progress, time_limit))
+
+    def _edges(self, clock: _Clock) -> NDArray[np.int64]:
         edges = self._cache.get("edges")
         if edges is None:
-            clock = _Clock(progress, time_limit)
             v = self.n_corners
             edges = self._sweep(
                 np.arange(v, dtype=np.int64),
@@ -298,7 +302,7 @@ class VisibilityGraph:
         pairs = [(a, b) for a in range(m) for b in range(a + 1, m)]
         method = "graph" if self._whole_graph_pays() else "a-star"
         if pairs and method == "graph":
-            edges = self.edges(progress=progress, time_limit=_left(clock))
+            edges = self._edges(clock)
             every = np.arange(self.n_corners, dtype=np.int64)
             self._solve(pts_fx, pairs, edges, [every] * m, lengths, paths, clock)
         elif pairs and self._astar_pairs(pts_fx, pairs, lengths, paths, clock):
@@ -428,7 +432,7 @@ class VisibilityGraph:
                 raise
         if hard:
             clock.tick(f"{len(hard)} goal pairs with long detours: the whole graph")
-            edges = self.edges(progress=clock.progress, time_limit=_left(clock))
+            edges = self._edges(clock)
             every = np.arange(self.n_corners, dtype=np.int64)
             self._solve(pts_fx, hard, edges, [every] * len(pts_fx), lengths, paths, clock)
         return len(hard)
@@ -475,9 +479,16 @@ class VisibilityGraph:
             targets = np.array(by_source[a], dtype=np.int64) + v
             return dijkstra(indptr, indices, weights, v + a, targets)
 
+        sources = list(by_source)
+        if len(sources) == 1 or self._workers() == 1:
+            for a in sources:
+                clock.tick(f"shortest paths from goal {a}")
+                dist, pred = run(a)
+                self._collect(a, by_source[a], dist, pred, nodes, lengths, paths)
+            return
         with ThreadPoolExecutor(max_workers=self._workers()) as pool:
-            results = pool.map(run, list(by_source))
-            for a, (dist, pred) in zip(list(by_source), results, strict=True):
+            results = pool.map(run, sources)
+            for a, (dist, pred) in zip(sources, results, strict=True):
                 clock.tick(f"shortest paths from goal {a}")
                 self._collect(a, by_source[a], dist, pred, nodes, lengths, paths)
 
@@ -500,12 +511,6 @@ class VisibilityGraph:
                 while seq[-1] != v + a:
                     seq.append(int(pred[seq[-1]]))
                 paths[(a, b)] = nodes[seq[::-1]]
-
-
-def _left(clock: _Clock) -> float | None:
-    if clock.deadline is None:
-        return None
-    return max(0.0, clock.deadline - time.perf_counter())
 
 
 def shortest_paths(occupied: NDArray[np.bool_], points: ArrayLike) -> ShortestPaths:
