@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import os
@@ -15,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg import _json as strict_json
-from sandreg._atomic import atomic_open
+from sandreg._atomic import atomic_path
 from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_mask
 
 
@@ -185,39 +186,47 @@ def write_report(
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     metrics = {**ev.metrics(), **info}
-    with atomic_open(root / "metrics.json") as fh:
-        strict_json.dump(metrics, fh)
-    with atomic_open(root / "predictions.csv", "w") as fh:
-        cols = [
-            "case",
-            "predicted",
-            "exact",
-            "euclidean",
-            "dice",
-            "iou",
-            "coverage",
-            "region_connected",
-            "family",
-        ]
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        for c in ev.cases:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in c.items()})
     pred = np.array([c["predicted"] for c in ev.cases])
     exact = np.array([c["exact"] for c in ev.cases])
     eucl = np.array([c["euclidean"] for c in ev.cases])
-    save_length_scatter(
-        exact,
-        pred,
-        eucl,
-        root / "lengths.png",
-        mse=metrics["mse"],
-        mse_euclidean=metrics["mse_euclidean"],
-    )
-    if ev.examples:
-        save_sample_grid(
-            [s for s, _ in ev.examples],
-            root / "regions.png",
-            predictions=[r for _, r in ev.examples],
+    # every file or none: all are written to temporary files, renamed only when all are done
+    with contextlib.ExitStack() as stack:
+        metrics_json = stack.enter_context(atomic_path(root / "metrics.json"))
+        predictions_csv = stack.enter_context(atomic_path(root / "predictions.csv"))
+        lengths_png = stack.enter_context(atomic_path(root / "lengths.png"))
+        regions_png = (
+            stack.enter_context(atomic_path(root / "regions.png")) if ev.examples else None
         )
+        with open(metrics_json, "w") as fh:
+            strict_json.dump(metrics, fh)
+        with open(predictions_csv, "w", newline="") as fh:
+            cols = [
+                "case",
+                "predicted",
+                "exact",
+                "euclidean",
+                "dice",
+                "iou",
+                "coverage",
+                "region_connected",
+                "family",
+            ]
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            for c in ev.cases:
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in c.items()})
+        save_length_scatter(
+            exact,
+            pred,
+            eucl,
+            lengths_png,
+            mse=metrics["mse"],
+            mse_euclidean=metrics["mse_euclidean"],
+        )
+        if regions_png is not None:
+            save_sample_grid(
+                [s for s, _ in ev.examples],
+                regions_png,
+                predictions=[r for _, r in ev.examples],
+            )
     return metrics

@@ -50,3 +50,30 @@ def test_errors_name_the_file(tmp_path) -> None:
     assert not (tmp_path / "x.png").exists()
     r = sandreg("data", "import-cemp", str(tmp_path), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "MAP [BINARY]" in r.stderr
+
+
+def test_stats_writes_all_three_files_or_none(tmp_path, monkeypatch, capsys) -> None:
+    """A failure while writing the last file (a full disk) leaves none of the three."""
+    import errno
+
+    from sandreg import _json
+    from sandreg.cli.main import main
+    from sandreg.data.build import generate_dataset
+
+    generate_dataset(tmp_path / "ds", 12, seed=3, workers=1)
+    out = tmp_path / "report"
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(_json, "dump", full)
+    assert main(["data", "stats", str(tmp_path / "ds"), "--out", str(out)]) == 2
+    assert "No space left" in capsys.readouterr().err
+    assert list(out.iterdir()) == []  # no PNG, no JSON, no temporary file
+    monkeypatch.undo()
+    assert main(["data", "stats", str(tmp_path / "ds"), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "detour_hist.png",
+        "length_hist.png",
+        "stats.json",
+    ]

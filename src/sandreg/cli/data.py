@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from typing import Any
@@ -201,7 +202,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _stats(args: argparse.Namespace) -> int:
-    from sandreg._atomic import atomic_open, check_writable_folder
+    from sandreg._atomic import atomic_path, check_writable_folder
     from sandreg.data.stats import dataset_stats
     from sandreg.plotting import save_histogram
 
@@ -220,16 +221,22 @@ def _stats(args: argparse.Namespace) -> int:
     if "reference_over_exact" in st:
         r = st["reference_over_exact"]
         print("RRT*/exact   " + "  ".join(f"{k} {v:g}" for k, v in r.items()))
-    save_histogram(
-        arrays["length"], out / "length_hist.png", title="exact path length", xlabel="length (px)"
-    )
-    save_histogram(
-        arrays["detour"],
-        out / "detour_hist.png",
-        title="detour = length / straight-line distance",
-        xlabel="detour",
-    )
-    with atomic_open(out / "stats.json") as fh:
-        strict_json.dump(st, fh)
+    # all three files or none: each is written to a temporary file first, and the renames
+    # happen only when all three are written
+    with contextlib.ExitStack() as stack:
+        length_png = stack.enter_context(atomic_path(out / "length_hist.png"))
+        detour_png = stack.enter_context(atomic_path(out / "detour_hist.png"))
+        stats_json = stack.enter_context(atomic_path(out / "stats.json"))
+        save_histogram(
+            arrays["length"], length_png, title="exact path length", xlabel="length (px)"
+        )
+        save_histogram(
+            arrays["detour"],
+            detour_png,
+            title="detour = length / straight-line distance",
+            xlabel="detour",
+        )
+        with open(stats_json, "w") as fh:
+            strict_json.dump(st, fh)
     print(f"wrote {out / 'stats.json'}, length_hist.png, detour_hist.png")
     return 0
