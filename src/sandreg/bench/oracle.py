@@ -105,6 +105,19 @@ def rooms_2000(rng: np.random.Generator) -> Grid:
     return occ
 
 
+def speckle_open_1024(rng: np.random.Generator) -> Grid:
+    """1024x1024 open field with 0.65% speckle noise: long sight lines, almost no detours."""
+    return rng.random((1024, 1024)) < 0.0065
+
+
+def complex_scenario(rng: np.random.Generator) -> Grid:
+    """The bundled ``complex`` scenario (small enough for a polygon library)."""
+    from sandreg.scenarios import load_scenario
+
+    del rng
+    return np.asarray(load_scenario("complex").map.occupied)
+
+
 def open_2000(rng: np.random.Generator) -> Grid:
     """2000x2000 open field with 300 blocks (long sight lines)."""
     occ = np.zeros((2000, 2000), bool)
@@ -113,9 +126,11 @@ def open_2000(rng: np.random.Generator) -> Grid:
 
 
 MAPS: dict[str, Callable[[np.random.Generator], Grid]] = {
+    "complex": complex_scenario,
     "slam-608": slam_608,
     "random-512": random_512,
     "speckle-1024": speckle_1024,
+    "speckle-open-1024": speckle_open_1024,
     "rooms-2000": rooms_2000,
     "open-2000": open_2000,
 }
@@ -157,6 +172,14 @@ def _move_free(occ: Grid, dr: int, dc: int) -> NDArray[np.bool_]:
     r0, r1 = max(0, -dr), min(h, h - dr)
     c0, c1 = max(0, -dc), min(w, w - dc)
     ok[r0:r1, c0:c1] = free[r0:r1, c0:c1] & free[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
+    if abs(dr) == 1 and abs(dc) == 1:
+        # a diagonal step passes the corner between four pixels: blocked at a pinch point
+        # (both other pixels occupied), which the one-pixel stencils below cannot see
+        side_a = np.ones((h, w), bool)
+        side_b = np.ones((h, w), bool)
+        side_a[r0:r1, c0:c1] = occ[r0 + dr : r1 + dr, c0:c1]
+        side_b[r0:r1, c0:c1] = occ[r0:r1, c0 + dc : c1 + dc]
+        ok &= ~(side_a & side_b)
     # the pixels the segment passes through, from the exact checker on a small stencil
     pad = 3
     for rr in range(-pad, pad + 1):
@@ -312,7 +335,12 @@ def _bench_map(
     from sandreg.planners import plan_tour
 
     occ = make_map(name, seed)
-    pts = pick_goals(occ, goals, seed)
+    if name == "complex" and goals == 12:
+        from sandreg.scenarios import load_scenario
+
+        pts = np.asarray(load_scenario("complex").goals, dtype=np.float64)  # its own goals
+    else:
+        pts = pick_goals(occ, goals, seed)
     n_corners = VisibilityGraph.build(occ).n_corners
     log(f"{name}: {occ.shape[1]}x{occ.shape[0]}, {n_corners:,} corners")
     sp, t_exact = _timed(lambda: VisibilityGraph.build(occ).shortest_paths(pts), repeats)
@@ -366,7 +394,7 @@ def bench_oracle(
     seed: int = 0,
     repeats: int = 3,
     peers: bool = True,
-    max_polygon_vertices: int = 4000,
+    max_polygon_vertices: int = 10_000,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run the benchmark on the maps ``names`` (keys of :data:`MAPS`)."""
