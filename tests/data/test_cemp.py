@@ -63,3 +63,18 @@ def test_missing_files_are_named(cemp_root, tmp_path) -> None:
         CempSplit(tmp_path / "s")
     with pytest.raises(DataError, match="not found"):
         CempSplit(tmp_path / "nope")
+
+
+@pytest.mark.parametrize("coords", ["nan 5 7 9", "5 5 201 9", "-1 5 7 9", "5 5 7 inf"])
+def test_coordinates_off_the_map_are_refused_naming_the_file(tmp_path, coords: str) -> None:
+    from PIL import Image
+
+    from sandreg.data.cemp import COORD_DIR, COST_DIR, MAP_DIR
+
+    for d in (MAP_DIR, COORD_DIR, COST_DIR):
+        (tmp_path / d).mkdir()
+    Image.fromarray(np.full((201, 201), 255, np.uint8)).save(tmp_path / MAP_DIR / "0.jpg")
+    (tmp_path / COORD_DIR / "0.txt").write_text(coords)
+    (tmp_path / COST_DIR / "0.txt").write_text("10.0")
+    with pytest.raises(DataError, match=r"0\.txt: .* is not a pixel of the 201x201 map"):
+        CempSplit(tmp_path).read(0)

@@ -175,3 +175,37 @@ def test_ray_executor_on_a_local_cluster(tmp_path, monkeypatch) -> None:
     )
     b = generate_dataset(tmp_path / "proc", 8, seed=2, config=SMALL, shard_size=4, workers=1)
     assert a.manifest["shards"] == b.manifest["shards"]
+
+
+@pytest.mark.parametrize(
+    "edit, problem",
+    [
+        (lambda m: m.update(n="twelve"), "'n' must be a count"),
+        (lambda m: m.update(shards="x"), "'shards' must be a list"),
+        (lambda m: m.pop("shards"), "'shards' must be a list"),
+        (lambda m: m["shards"][0].update(count=-1), "do not add up"),
+        (lambda m: m["shards"][0].update(file="../../etc/passwd"), "not a file of the dataset"),
+        (lambda m: m.update(n=m["n"] + 1), "'n' says"),
+    ],
+)
+def test_a_hand_edited_manifest_is_refused_in_one_line(tmp_path, edit, problem) -> None:
+    import json
+    import subprocess
+    import sys
+
+    from sandreg.data.build import generate_dataset
+
+    generate_dataset(tmp_path / "ds", 8, seed=2, workers=1)
+    path = tmp_path / "ds" / "manifest.json"
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataError, match=problem):
+        Dataset.open(tmp_path / "ds")
+    r = subprocess.run(
+        [sys.executable, "-m", "sandreg", "data", "stats", str(tmp_path / "ds")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "manifest is corrupted" in r.stderr

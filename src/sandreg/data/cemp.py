@@ -23,6 +23,7 @@ length on the original map is kept as ``source_length`` and the authors' RRT* co
 from __future__ import annotations
 
 import logging
+import math
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -106,6 +107,13 @@ class CempSplit:
             x1, y1, x2, y2 = (float(v) for v in coord_path.read_text().split())
         except ValueError:
             raise DataError(f"CEMP case {case}: {coord_path} must hold four numbers") from None
+        h, w = grey.shape
+        for row, col in ((x1, y1), (x2, y2)):
+            if not (math.isfinite(row) and math.isfinite(col) and 0 <= row < h and 0 <= col < w):
+                raise DataError(
+                    f"CEMP case {case}: {coord_path}: ({row:g}, {col:g}) is not a pixel of the "
+                    f"{w}x{h} map (x1 y1 x2 y2 are row and column indices)"
+                )
         try:
             cost = float(cost_path.read_text().split()[0])
         except (ValueError, IndexError):

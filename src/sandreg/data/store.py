@@ -230,6 +230,33 @@ def manifest_checksum(doc: dict[str, Any]) -> str:
     return hashlib.sha256(key.encode()).hexdigest()
 
 
+def _count(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _manifest_problem(doc: dict[str, Any]) -> str:
+    """What is wrong with a complete manifest's structure (hand-edited ones), or ''."""
+    if not _count(doc.get("n")):
+        return f"'n' must be a count, got {doc.get('n')!r}"
+    shards = doc.get("shards")
+    if not isinstance(shards, list):
+        return "'shards' must be a list"
+    first = 0
+    for k, info in enumerate(shards):
+        if not isinstance(info, dict):
+            return f"shard {k} must be an object"
+        if not isinstance(info.get("file"), str) or not isinstance(info.get("sha256"), str):
+            return f"shard {k} needs a 'file' and a 'sha256' string"
+        if "/" in info["file"] or info["file"].startswith("."):
+            return f"shard {k}: {info['file']!r} is not a file of the dataset folder"
+        if not _count(info.get("count")) or info.get("first") != first:
+            return f"shard {k}: 'count' and 'first' do not add up"
+        first += info["count"]
+    if first != doc["n"]:
+        return f"the shards hold {first} samples, 'n' says {doc['n']}"
+    return ""
+
+
 @dataclass
 class Dataset:
     """Read access to a dataset folder: ``len``, indexing, splits, verification.
@@ -253,6 +280,9 @@ class Dataset:
         doc = read_manifest(r)
         if doc.get("status") != "complete":
             raise DataError(f"dataset {r} is incomplete; rerun `sandreg data generate` on it")
+        problem = _manifest_problem(doc)
+        if problem:
+            raise DataError(f"dataset manifest is corrupted: {r / 'manifest.json'}: {problem}")
         return cls(r, doc)
 
     @property
