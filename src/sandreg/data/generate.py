@@ -17,7 +17,7 @@ import numpy as np
 
 from sandreg.data.sample import DEFAULT_BAND_PX, GOAL_RADIUS_PX, Sample, band_mask
 from sandreg.geometry.oracle import VisibilityGraph
-from sandreg.maps.families import generate_map, get_family, list_families
+from sandreg.maps.families import PAPER_FAMILIES, generate_map, get_family
 
 GENERATOR_VERSION = "1"
 
@@ -27,7 +27,7 @@ class GeneratorConfig:
     """Parameters of sample generation (all stored in the dataset manifest)."""
 
     size: int = 256
-    families: tuple[str, ...] = tuple(list_families())
+    families: tuple[str, ...] = PAPER_FAMILIES
     family_weights: tuple[float, ...] | None = None
     band_px: float = DEFAULT_BAND_PX
     n_candidates: int = 40

@@ -13,10 +13,25 @@ every two free points are mutually reachable.
 | ``multi_bugtrap`` | 2-4 smaller traps (40-100 px) and 0-4 blocks |
 | ``narrow`` | 2-4 thick walls (10-24 px) with 1-2 narrow passages (4-8 px) each |
 | ``maze`` | a perfect maze on a grid of 5-8 cells a side, walls 4-8 px, 0-6 extra openings |
+
+Families like the maps people plan on (registered, but not in the default training mix
+``PAPER_FAMILIES``; pick them with ``sandreg data generate --families``):
+
+| family | what it draws (sizes at 256 px) |
+|---|---|
+| ``maze_widths`` | a perfect maze with corridors 1-8 px and walls 1-3 px, a few loops |
+| ``rooms_doors`` | rooms 40-110 px, walls 1-3 px, one door of 1-4 px per wall segment |
+| ``office`` | a corridor of 10-24 px with rooms on both sides, doors 2-4 px, desks |
+| ``caves`` | a 42-48% random fill smoothed 4-6 times by a 4-5 cellular automaton |
+| ``city`` | buildings on a street grid (streets 3-12 px), open squares, alleys of 1-3 px |
+| ``slam`` | rooms with 1-2 px walls and 3-10 px doors, clutter, 0.2-1% speckle, and the space
+  outside a ragged scanned outline as obstacle |
+| ``long_walls`` | 1-3 full-length walls of 2-4 px, each with 1-2 gaps of 1-3 px |
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 
 import numpy as np
@@ -193,28 +208,7 @@ def maze(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     cell = size / n
     t = _s(size, int(rng.integers(4, 9)))
     # walls between cells: right[r, c] (between (r, c) and (r, c+1)), down[r, c]
-    right = np.ones((n, n), dtype=bool)
-    down = np.ones((n, n), dtype=bool)
-    seen = np.zeros((n, n), dtype=bool)
-    stack = [(int(rng.integers(n)), int(rng.integers(n)))]
-    seen[stack[0]] = True
-    while stack:  # randomized depth-first search: a perfect maze
-        r, c = stack[-1]
-        nbrs = [
-            (r + dr, c + dc)
-            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
-            if 0 <= r + dr < n and 0 <= c + dc < n and not seen[r + dr, c + dc]
-        ]
-        if not nbrs:
-            stack.pop()
-            continue
-        nr, nc = nbrs[int(rng.integers(len(nbrs)))]
-        if nr == r:
-            right[r, min(c, nc)] = False
-        else:
-            down[min(r, nr), c] = False
-        seen[nr, nc] = True
-        stack.append((nr, nc))
+    right, down = _perfect_maze(rng, n, n)
     for _ in range(int(rng.integers(0, 7))):  # a few loops
         r, c = (int(v) for v in rng.integers(0, n - 1, size=2))
         (right if rng.integers(2) else down)[r, c] = False
@@ -227,4 +221,199 @@ def maze(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
                 occ[y0 : y1 + t // 2, x1 - t // 2 : x1 - t // 2 + t] = True
             if r < n - 1 and down[r, c]:
                 occ[y1 - t // 2 : y1 - t // 2 + t, x0 : x1 + t // 2] = True
+    return occ
+
+
+# --- families like the maps people plan on (issue 10; not in the default training mix) ------
+
+PAPER_FAMILIES = ("blocks", "gaps", "gaps_and_blocks", "bugtrap", "multi_bugtrap", "narrow", "maze")
+"""The seven original families: the default of ``sandreg data generate``."""
+
+
+def _perfect_maze(rng: np.random.Generator, n_rows: int, n_cols: int) -> tuple[NDArray, NDArray]:
+    """Walls ``right[r, c]`` and ``down[r, c]`` of a perfect maze (randomised DFS)."""
+    right = np.ones((n_rows, n_cols), dtype=bool)
+    down = np.ones((n_rows, n_cols), dtype=bool)
+    seen = np.zeros((n_rows, n_cols), dtype=bool)
+    stack = [(int(rng.integers(n_rows)), int(rng.integers(n_cols)))]
+    seen[stack[0]] = True
+    while stack:
+        r, c = stack[-1]
+        nbrs = [
+            (r + dr, c + dc)
+            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
+            if 0 <= r + dr < n_rows and 0 <= c + dc < n_cols and not seen[r + dr, c + dc]
+        ]
+        if not nbrs:
+            stack.pop()
+            continue
+        nr, nc = nbrs[int(rng.integers(len(nbrs)))]
+        if nr == r:
+            right[r, min(c, nc)] = False
+        else:
+            down[min(r, nr), c] = False
+        seen[nr, nc] = True
+        stack.append((nr, nc))
+    return right, down
+
+
+@register_family("maze_widths")
+def maze_widths(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """A perfect maze with corridors 1-8 px wide and walls 1-3 px thick (a few loops)."""
+    width = int(rng.integers(1, 9))
+    wall = int(rng.integers(1, 4))
+    pitch = width + wall
+    n = max(2, (size - wall) // pitch)
+    right, down = _perfect_maze(rng, n, n)
+    for _ in range(int(rng.integers(0, 1 + n // 2))):
+        r, c = (int(v) for v in rng.integers(0, n - 1, size=2))
+        (right if rng.integers(2) else down)[r, c] = False
+    occ = np.ones((size, size), dtype=bool)
+    for r in range(n):
+        for c in range(n):
+            y, x = wall + r * pitch, wall + c * pitch
+            occ[y : y + width, x : x + width] = False
+            if c < n - 1 and not right[r, c]:
+                occ[y : y + width, x + width : x + pitch] = False
+            if r < n - 1 and not down[r, c]:
+                occ[y + width : y + pitch, x : x + width] = False
+    return occ
+
+
+def _room_walls(
+    occ: NDArray[np.bool_],
+    rng: np.random.Generator,
+    room: tuple[int, int],
+    wall: int,
+    door: tuple[int, int],
+) -> None:
+    """Walls on a jittered grid of rooms, one door per wall segment."""
+    size = occ.shape[0]
+    cuts: list[list[int]] = []
+    for _axis in range(2):
+        at = [0]
+        while at[-1] < size - room[0]:
+            at.append(at[-1] + int(rng.integers(room[0], room[1] + 1)))
+        cuts.append([a for a in at[1:] if a < size - wall - 2])
+    ys, xs = cuts
+    for y in ys:
+        occ[y : y + wall, :] = True
+    for x in xs:
+        occ[:, x : x + wall] = True
+    bounds_y = [0, *ys, size]
+    bounds_x = [0, *xs, size]
+    for y0, y1 in itertools.pairwise(bounds_y):
+        for x in xs:
+            d = int(rng.integers(door[0], door[1] + 1))
+            lo, hi = y0 + wall + 1, y1 - d - 1
+            if hi > lo:
+                pos = int(rng.integers(lo, hi))
+                occ[pos : pos + d, x : x + wall] = False
+    for x0, x1 in itertools.pairwise(bounds_x):
+        for y in ys:
+            d = int(rng.integers(door[0], door[1] + 1))
+            lo, hi = x0 + wall + 1, x1 - d - 1
+            if hi > lo:
+                pos = int(rng.integers(lo, hi))
+                occ[y : y + wall, pos : pos + d] = False
+
+
+@register_family("rooms_doors")
+def rooms_doors(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """Rooms 40-110 px with walls 1-3 px and doors 1-4 px wide."""
+    occ = np.zeros((size, size), dtype=bool)
+    _room_walls(occ, rng, (_s(size, 40), _s(size, 110)), int(rng.integers(1, 4)), (1, 4))
+    return occ
+
+
+@register_family("office")
+def office(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """An office floor: a corridor (10-24 px) with rooms on both sides, doors 2-4 px, desks."""
+    occ = np.zeros((size, size), dtype=bool)
+    wall = int(rng.integers(1, 3))
+    corridor = _s(size, int(rng.integers(10, 25)))
+    mid = size // 2 + int(rng.integers(-size // 8, size // 8 + 1))
+    top, bottom = mid - corridor // 2, mid + corridor // 2
+    occ[top - wall : top, :] = True
+    occ[bottom : bottom + wall, :] = True
+    for y0, y1, door_row in ((0, top - wall, top - wall), (bottom + wall, size, bottom)):
+        x = 0
+        while x < size:
+            w = _s(size, int(rng.integers(30, 70)))
+            x1 = min(size, x + w)
+            occ[y0:y1, x1 : x1 + wall] = True
+            d = int(rng.integers(2, 5))
+            if x1 - x > d + 4:
+                at = int(rng.integers(x + 2, x1 - d - 1))
+                occ[door_row : door_row + wall, at : at + d] = False
+            for _ in range(int(rng.integers(0, 3))):  # desks
+                if y1 - y0 > 12 and x1 - x > 12:
+                    r = int(rng.integers(y0 + 3, y1 - 8))
+                    c = int(rng.integers(x + 3, x1 - 8))
+                    occ[r : r + int(rng.integers(3, 7)), c : c + int(rng.integers(4, 9))] = True
+            x = x1 + wall
+    return occ
+
+
+@register_family("caves")
+def caves(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """Cave-like maps: a random fill (42-48%) smoothed by a 4-5 cellular automaton."""
+    occ = rng.random((size, size)) < rng.uniform(0.42, 0.48)
+    for _ in range(int(rng.integers(4, 7))):
+        pad = np.pad(occ, 1, constant_values=True).astype(np.int8)
+        walls = sum(
+            pad[1 + dr : 1 + dr + size, 1 + dc : 1 + dc + size]
+            for dr in (-1, 0, 1)
+            for dc in (-1, 0, 1)
+            if dr or dc
+        )
+        occ = np.where(occ, walls >= 4, walls >= 5)
+    return np.asarray(occ, dtype=bool)
+
+
+@register_family("city")
+def city(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """City blocks: buildings on a street grid, streets 3-12 px wide, some blocks split."""
+    occ = np.zeros((size, size), dtype=bool)
+    lines: list[list[tuple[int, int]]] = []
+    for _axis in range(2):
+        at, cuts = 0, []
+        while at < size:
+            street = int(rng.integers(3, 13))
+            block = _s(size, int(rng.integers(20, 60)))
+            cuts.append((at + street, min(size, at + street + block)))
+            at += street + block
+        lines.append(cuts)
+    for y0, y1 in lines[0]:
+        for x0, x1 in lines[1]:
+            if rng.random() < 0.1:
+                continue  # a square
+            occ[y0:y1, x0:x1] = True
+            if rng.random() < 0.3 and x1 - x0 > 10:  # an alley through the block
+                a = int(rng.integers(x0 + 3, x1 - 3))
+                occ[y0:y1, a : a + int(rng.integers(1, 4))] = False
+    return occ
+
+
+@register_family("slam")
+def slam(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """SLAM-like scans: rooms with 1-2 px walls and 3-10 px doors, clutter, 0.2-1% speckle,
+    and unscanned space (outside a ragged outline) as obstacle."""
+    occ = np.zeros((size, size), dtype=bool)
+    _room_walls(occ, rng, (_s(size, 50), _s(size, 120)), int(rng.integers(1, 3)), (3, 10))
+    for _ in range(int(rng.integers(5, 20))):
+        _rect(occ, rng, 2, 8)
+    occ |= rng.random((size, size)) < rng.uniform(0.002, 0.01)
+    yy, xx = np.mgrid[:size, :size] / size - 0.5
+    angle = np.arctan2(yy, xx)
+    wobble = sum(rng.uniform(0, 0.04) * np.cos(k * angle + rng.uniform(0, 6.3)) for k in (3, 5, 7))
+    occ |= np.hypot(yy, xx) > 0.45 + wobble
+    return occ
+
+
+@register_family("long_walls")
+def long_walls(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
+    """1-3 long walls (2-4 px thick) across the map, each with 1-2 small gaps (1-3 px)."""
+    occ = np.zeros((size, size), dtype=bool)
+    _gapped_walls(occ, rng, walls=(1, 4), thick=(2, 5), n_gaps=(1, 3), gap=(1, 4))
     return occ
