@@ -85,7 +85,7 @@ def test_a_region_that_misses_the_passage_falls_back_and_is_flagged() -> None:
     grid[2:6, 60:63] = False  # the only door, far from the straight line
     occ = OccupancyMap(grid)
     goals = np.array([[20.5, 100.5], [100.5, 100.5], [100.5, 20.5]])
-    p = get_planner("sreg", predictor=MissThePassage(), refine=False)
+    p = get_planner("sreg", predictor=MissThePassage(), refine=False, connect_regions=False)
     r = p.plan(occ, goals, rng=np.random.default_rng(1))
     check_tour(r, occ, goals)
     flagged = {rec.pair: rec for rec in r.fallback_legs}
@@ -95,6 +95,22 @@ def test_a_region_that_misses_the_passage_falls_back_and_is_flagged() -> None:
     assert "needed a fallback" in r.message
     doc = {(x["from"], x["to"]): x["fallback"] for x in r.to_dict()["leg_records"]}
     assert {k for k, v in doc.items() if v} == {(x.start, x.end) for x in r.fallback_legs}
+
+
+def test_region_repair_joins_a_region_that_misses_the_passage() -> None:
+    """The default: the corridor through the door is added, so neither leg falls back."""
+    grid = np.zeros((120, 120), bool)
+    grid[:, 60:63] = True
+    grid[2:6, 60:63] = False
+    occ = OccupancyMap(grid)
+    goals = np.array([[20.5, 100.5], [100.5, 100.5], [100.5, 20.5]])
+    r = get_planner("sreg", predictor=MissThePassage(), refine=False).plan(
+        occ, goals, rng=np.random.default_rng(1)
+    )
+    check_tour(r, occ, goals)
+    assert not r.fallback_legs
+    assert "2 regions joined by repair" in r.message
+    assert r.timings["connect"] > 0
 
 
 @pytest.mark.parametrize("shape", [(96, 128), (400, 600), (1024, 1024)])

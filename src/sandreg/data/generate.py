@@ -79,8 +79,13 @@ def make_sample(index: int, seed: int, config: GeneratorConfig) -> Sample:
         pair = _choose_pair(occ, rng, config)
         if pair is not None:
             break
-    else:  # pragma: no cover - every family leaves ample free space
-        raise RuntimeError(f"sample {index}: no valid goal pair in 20 maps of {family}")
+    else:
+        from sandreg.data.store import DataError
+
+        raise DataError(
+            f"sample {index}: 20 maps of family {family!r} in a row left no room for two goals "
+            f"{GOAL_RADIUS_PX + 1:g} px clear of obstacles"
+        )
     start, goal, length, path = pair
     region = band_mask(occ.shape, path, config.band_px)
     return Sample(

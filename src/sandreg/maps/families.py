@@ -19,7 +19,8 @@ Families like the maps people plan on (registered, but not in the default traini
 
 | family | what it draws (sizes at 256 px) |
 |---|---|
-| ``maze_widths`` | a perfect maze with corridors 1-8 px and walls 1-3 px, a few loops |
+| ``maze_widths`` | a perfect maze (corridors 1-8 px, walls 1-3 px, a few loops) with 3-6
+  chambers of 18-28 px where goals fit |
 | ``rooms_doors`` | rooms 40-110 px, walls 1-3 px, one door of 1-4 px per wall segment |
 | ``office`` | a corridor of 10-24 px with rooms on both sides, doors 2-4 px, desks |
 | ``caves`` | a 42-48% random fill smoothed 4-6 times by a 4-5 cellular automaton |
@@ -259,7 +260,8 @@ def _perfect_maze(rng: np.random.Generator, n_rows: int, n_cols: int) -> tuple[N
 
 @register_family("maze_widths")
 def maze_widths(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
-    """A perfect maze with corridors 1-8 px wide and walls 1-3 px thick (a few loops)."""
+    """A perfect maze with corridors 1-8 px wide and walls 1-3 px thick (a few loops), and
+    3-6 chambers of 18-28 px where goals fit."""
     width = int(rng.integers(1, 9))
     wall = int(rng.integers(1, 4))
     pitch = width + wall
@@ -277,6 +279,14 @@ def maze_widths(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
                 occ[y : y + width, x + width : x + pitch] = False
             if r < n - 1 and not down[r, c]:
                 occ[y + width : y + pitch, x : x + width] = False
+    # 3-6 chambers (18-28 px) on the maze's corridors: room for goals at the ends of
+    # corridors too narrow to hold one (carving only frees space, so all stays connected)
+    for _ in range(int(rng.integers(3, 7))):
+        side = _s(size, int(rng.integers(18, 29)))
+        r, c = (int(v) for v in rng.integers(0, n, size=2))
+        cy, cx = wall + r * pitch + width // 2, wall + c * pitch + width // 2
+        y0, x0 = max(1, cy - side // 2), max(1, cx - side // 2)
+        occ[y0 : min(size - 1, y0 + side), x0 : min(size - 1, x0 + side)] = False
     return occ
 
 

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from sandreg.data.sample import GOAL_RADIUS_PX
 from sandreg.geometry.paths import grid_path, shorten_path
+from sandreg.geometry.regions import connect_region
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import LegRecord, TourResult, assemble_tour
@@ -87,6 +88,9 @@ class SRegPlanner:
             the map's diagonal).
         fallback_samples: samples of the uniform fallback.
         repair_rounds: with ``refine``, rounds of tour repair (module docstring).
+        connect_regions: when a leg's thresholded region does not join its goals, add the
+            grid shortest path weighted by 1 - p (:func:`sandreg.geometry.regions.
+            connect_region`) before sampling, so the leg needs no fallback.
         tour_method: tour solver.
     """
 
@@ -109,6 +113,7 @@ class SRegPlanner:
         widen_px: float | None = None,
         fallback_samples: int = 20000,
         repair_rounds: int = 5,
+        connect_regions: bool = True,
         tour_method: str = "lkh",
     ) -> None:
         from sandreg.models.runtime import resolve_runtime
@@ -134,6 +139,7 @@ class SRegPlanner:
         if repair_rounds < 0:
             raise ValueError(f"repair_rounds must be >= 0, got {repair_rounds}")
         self.repair_rounds = int(repair_rounds)
+        self.connect_regions = bool(connect_regions)
         self.widen_px = widen_px
         self.tour_method = tour_method
         self.weights, self.device, self.runtime = weights, device, runtime
@@ -197,12 +203,27 @@ class SRegPlanner:
         disc_px = GOAL_RADIUS_PX * max(occupancy.shape) / input_size
         widen = self.widen_px if self.widen_px is not None else 0.08 * occupancy.diagonal
 
+        connect_s, connected_legs = 0.0, 0
+
         def plan_legs(order: list[int]) -> None:
-            nonlocal samples, refine_s
+            nonlocal samples, refine_s, connect_s, connected_legs
             for a, b in itertools.pairwise(order):
                 if (a, b) in records or (b, a) in records:
                     continue
                 region = pred.regions[pair_index[(min(a, b), max(a, b))]]
+                if self.connect_regions:
+                    t0 = time.perf_counter()
+                    region, fixed = connect_region(
+                        occupancy.occupied,
+                        region,
+                        goals[a],
+                        goals[b],
+                        threshold=self.threshold,
+                        radius=disc_px,
+                        width=max(2, round(2 * disc_px)),
+                    )
+                    connect_s += time.perf_counter() - t0
+                    connected_legs += fixed
                 leg = self._leg(occupancy, goals, a, b, region, disc_px, widen, rng)
                 samples += leg.record.samples
                 regions[(a, b)] = leg.region
@@ -245,17 +266,21 @@ class SRegPlanner:
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
             "tour": tour_s + repair_s,
-            "paths": t_end - t_paths - refine_s - repair_s,
+            "paths": t_end - t_paths - refine_s - repair_s - connect_s,
             "refine": refine_s,
         }
+        if self.connect_regions:
+            timings["connect"] = connect_s
         timings["total"] = sum(timings.values())
         if load_s:
             timings["load"] = load_s
         fallbacks = [r for r in _tour_records(records, tour.order) if r.fallback]
-        note = ""
+        note = f"{connected_legs} regions joined by repair" if connected_legs else ""
         if fallbacks:
-            note = f"{len(fallbacks)} of {m} legs needed a fallback: " + ", ".join(
-                f"{r.start}-{r.end} ({r.fallback})" for r in fallbacks
+            note = (
+                (note + "; " if note else "")
+                + f"{len(fallbacks)} of {m} legs needed a fallback: "
+                + ", ".join(f"{r.start}-{r.end} ({r.fallback})" for r in fallbacks)
             )
         res = assemble_tour(
             self.name,

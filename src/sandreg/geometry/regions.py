@@ -1,0 +1,104 @@
+"""Region repair: make a predicted promising region join its two goals.
+
+A region-guided planner samples mostly inside the predicted region; when the thresholded
+region misses a passage (a door, a gap the network closed), the goals are not joined and
+the planner falls back to wider sampling.  :func:`connect_region` adds, only then, the
+grid shortest path between the goals weighted by ``1 - p`` (through free pixels,
+4-connected, so it prefers the network's own probable pixels), dilated by ``width`` pixels,
+so the region always joins its goals when the map does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sandreg._kernels import kernels
+from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask
+
+
+def _cell(free: NDArray[np.bool_], point: NDArray[np.float64], radius: float) -> int | None:
+    """A free pixel (flat index) at the point, or the nearest one inside its goal disc."""
+    h, w = free.shape
+    c, r = min(max(int(point[0]), 0), w - 1), min(max(int(point[1]), 0), h - 1)
+    if free[r, c]:
+        return r * w + c
+    rows, cols = np.nonzero(disc_mask(free.shape, point, max(radius, 1.5)) & free)
+    if not len(rows):
+        return None
+    k = int(np.argmin((rows + 0.5 - point[1]) ** 2 + (cols + 0.5 - point[0]) ** 2))
+    return int(rows[k] * w + cols[k])
+
+
+def region_joins(
+    occupied: NDArray[np.bool_],
+    region: NDArray[np.bool_],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    radius: float = GOAL_RADIUS_PX,
+) -> bool:
+    """Whether the region plus the two goal discs joins the goals through free pixels
+    (4-connected)."""
+    mask = (
+        region | disc_mask(occupied.shape, start, radius) | disc_mask(occupied.shape, goal, radius)
+    )
+    mask &= ~occupied
+    labels = kernels().free_components(np.ascontiguousarray(~mask))
+    a, b = _cell(mask, start, radius), _cell(mask, goal, radius)
+    if a is None or b is None:
+        return False
+    la, lb = labels.flat[a], labels.flat[b]
+    return bool(la >= 0 and la == lb)
+
+
+def connect_region(
+    occupied: NDArray[np.bool_],
+    prob: NDArray[np.floating],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    *,
+    threshold: float = 0.5,
+    radius: float = GOAL_RADIUS_PX,
+    width: int = 1,
+    floor: float = 0.9,
+) -> tuple[NDArray[np.float32], bool]:
+    """``(region, repaired)``: the region as given when it joins its goals, else with a
+    corridor of probability ``floor`` along the ``1 - p`` weighted grid shortest path.
+
+    The region is left as it is (``repaired`` False) also when no free grid path exists.
+    """
+    p = np.asarray(prob, dtype=np.float32)
+    if region_joins(occupied, p > threshold, start, goal, radius):
+        return p, False
+    from scipy import ndimage
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    free = ~np.asarray(occupied, dtype=bool)
+    h, w = free.shape
+    a, b = _cell(free, start, radius), _cell(free, goal, radius)
+    if a is None or b is None:
+        return p, False
+    cost = 0.05 + (1.0 - np.clip(p, 0.0, 1.0)).ravel()
+    idx = np.arange(h * w).reshape(h, w)
+    right = free[:, :-1] & free[:, 1:]
+    down = free[:-1, :] & free[1:, :]
+    src = np.concatenate([idx[:, :-1][right], idx[:-1, :][down]])
+    dst = np.concatenate([idx[:, 1:][right], idx[1:, :][down]])
+    weights = 0.5 * (cost[src] + cost[dst])
+    graph = coo_matrix((weights, (src, dst)), shape=(h * w, h * w)).tocsr()
+    dist, pred = dijkstra(graph, directed=False, indices=a, return_predecessors=True)
+    if not np.isfinite(dist[b]):
+        return p, False
+    corridor = np.zeros(h * w, dtype=bool)
+    node = b
+    while node >= 0:
+        corridor[node] = True
+        node = int(pred[node]) if node != a else -1
+    band = corridor.reshape(h, w)
+    if width > 0:  # (scipy dilates until nothing changes for iterations=0)
+        band = ndimage.binary_dilation(band, iterations=width)
+    band &= free
+    out = p.copy()
+    out[band] = np.maximum(out[band], floor)
+    return out, True
