@@ -51,6 +51,8 @@ class OnnxPredictor(NetworkPairPredictor):
         path: an ``.onnx`` file written by ``sandreg export-onnx`` (default: the shipped one).
         batch_size: pairs per forward pass.
         threads: intra-op threads (default: the cores this process may use).
+        spin: let idle worker threads spin (faster on an idle machine, 2x slower when
+            another process holds a core; default off).
     """
 
     name = "onnx"
@@ -61,6 +63,7 @@ class OnnxPredictor(NetworkPairPredictor):
         *,
         batch_size: int = 8,
         threads: int | None = None,
+        spin: bool = False,
     ) -> None:
         import onnxruntime as ort
 
@@ -72,6 +75,10 @@ class OnnxPredictor(NetworkPairPredictor):
         opts.intra_op_num_threads = int(threads) if threads else default_threads()
         opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
+        # Idle worker threads spin by default; when another process holds a core they spin
+        # against it and inference slows 2x (measured: 4.6 -> 9.6 ms a pair, 2 threads). Not
+        # spinning costs 8% on an idle machine (5.0 ms) and keeps it at 6.3 ms under load.
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         try:
             self.session = ort.InferenceSession(
                 str(p), sess_options=opts, providers=["CPUExecutionProvider"]
