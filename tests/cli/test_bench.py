@@ -110,3 +110,32 @@ def test_bench_paper_refuses_a_file_as_out(tmp_path) -> None:
     )
     assert r.returncode == 2 and "not a folder" in r.stderr and "Traceback" not in r.stderr
     assert f.read_text() == "x"
+
+
+def test_bench_oracle_table_json_and_no_peer_beats_the_exact_lengths(tmp_path) -> None:
+    """On the bundled map: the table, the JSON, and grid peers never shorter than exact."""
+    out = tmp_path / "o.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "sandreg", "bench", "oracle", "--maps", "complex"]
+        + ["--repeats", "1", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "| complex | 256x256 | 237 | graph |" in r.stdout
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "sandreg.bench-oracle/1"
+    (row,) = doc["rows"]
+    assert row["oracle"]["process_wall_s"] > 0 and row["oracle"]["tour_cost"] > 0
+    for name in ("grid-8", "grid-16"):
+        peer = row["peers"][name]
+        assert peer["missing"] == 0
+        assert peer["min_rel_error"] >= -1e-9  # a grid path is never shorter than exact
+        assert 0.005 < peer["median_rel_error"] < 0.15
+    r = subprocess.run(
+        [sys.executable, "-m", "sandreg", "bench", "oracle", "--maps", "nowhere"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "unknown map 'nowhere'" in r.stderr
