@@ -115,9 +115,9 @@ def test_bench_paper_refuses_a_file_as_out(tmp_path) -> None:
 def test_bench_oracle_table_json_and_no_peer_beats_the_exact_lengths(tmp_path) -> None:
     """On the bundled map: the table, the JSON, and grid peers never shorter than exact."""
     out = tmp_path / "o.json"
+    args = ["bench", "oracle", "--maps", "complex", "--repeats", "1", "--json", str(out)]
     r = subprocess.run(
-        [sys.executable, "-m", "sandreg", "bench", "oracle", "--maps", "complex"]
-        + ["--repeats", "1", "--json", str(out)],
+        [sys.executable, "-m", "sandreg", *args],
         capture_output=True,
         text=True,
         timeout=600,
