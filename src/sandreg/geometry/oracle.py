@@ -329,7 +329,7 @@ class VisibilityGraph:
 
     def _whole_graph_pays(self) -> bool:
         """Whole graph when it is built, small, or estimated (on a sample) to take < 1 s."""
-        if "edges" in self._cache or self.n_corners <= FULL_GRAPH_CORNERS:
+        if "edges" in self._cache or self.n_corners <= max(FULL_GRAPH_CORNERS, 0):
             return True
         if "graph_seconds" not in self._cache:
             rng = np.random.default_rng(0)
