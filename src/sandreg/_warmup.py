@@ -37,7 +37,31 @@ def compile_kernels() -> float:
             shorten_path(occ.occupied, r.path)
     for name in ("oracle", "sff"):  # the exact tour solver: no LKH needed at build time
         get_planner(name, tour_method="exact").plan(occ, goals, rng=rng)
+    _oracle_kernels(occ, goals)
     return time.perf_counter() - t0
+
+
+def _oracle_kernels(occ: object, goals: np.ndarray) -> None:
+    """The oracle's numba kernels in both of its modes (large maps run them, not the
+    ahead-of-time ones): the whole graph and the A* in ellipses."""
+    import os
+
+    from sandreg.geometry import oracle
+
+    saved = (oracle.FULL_GRAPH_CORNERS, oracle.GRAPH_SECONDS, oracle.ASTAR_SECONDS)
+    force = os.environ.get("SANDREG_KERNELS")
+    os.environ["SANDREG_KERNELS"] = "jit"
+    try:
+        grid = occ.occupied  # type: ignore[attr-defined]
+        oracle.VisibilityGraph.build(grid).shortest_paths(goals)
+        oracle.FULL_GRAPH_CORNERS, oracle.GRAPH_SECONDS, oracle.ASTAR_SECONDS = -1, -1.0, 1e9
+        oracle.VisibilityGraph.build(grid).shortest_paths(goals)
+    finally:
+        oracle.FULL_GRAPH_CORNERS, oracle.GRAPH_SECONDS, oracle.ASTAR_SECONDS = saved
+        if force is None:
+            os.environ.pop("SANDREG_KERNELS", None)
+        else:
+            os.environ["SANDREG_KERNELS"] = force
 
 
 if __name__ == "__main__":  # pragma: no cover - run by setup.py
