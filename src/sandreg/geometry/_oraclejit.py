@@ -32,86 +32,6 @@ def _query_edges(
     return out[:n].copy()
 
 
-@njit(cache=True, nogil=True)
-def _dijkstra(
-    indptr: np.ndarray,
-    indices: np.ndarray,
-    weights: np.ndarray,
-    source: int,
-    targets: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Dijkstra from ``source`` with a binary heap; stops once every target is settled."""
-    n = indptr.shape[0] - 1
-    dist = np.full(n, np.inf)
-    pred = np.full(n, -1, dtype=np.int64)
-    done = np.zeros(n, dtype=np.bool_)
-    is_target = np.zeros(n, dtype=np.bool_)
-    left = 0
-    for t in targets:
-        if not is_target[t]:
-            is_target[t] = True
-            left += 1
-    heap_d = np.empty(64, dtype=np.float64)
-    heap_v = np.empty(64, dtype=np.int64)
-    size = 0
-    dist[source] = 0.0
-    heap_d[0] = 0.0
-    heap_v[0] = source
-    size = 1
-    while size > 0 and left > 0:
-        d = heap_d[0]
-        v = heap_v[0]
-        size -= 1
-        # sift the last element down from the root
-        ld = heap_d[size]
-        lv = heap_v[size]
-        pos = 0
-        while True:
-            c = 2 * pos + 1
-            if c >= size:
-                break
-            if c + 1 < size and heap_d[c + 1] < heap_d[c]:
-                c += 1
-            if heap_d[c] < ld:
-                heap_d[pos] = heap_d[c]
-                heap_v[pos] = heap_v[c]
-                pos = c
-            else:
-                break
-        heap_d[pos] = ld
-        heap_v[pos] = lv
-        if done[v]:
-            continue
-        done[v] = True
-        if is_target[v]:
-            left -= 1
-        for e in range(indptr[v], indptr[v + 1]):
-            w = indices[e]
-            nd = d + weights[e]
-            if nd < dist[w]:
-                dist[w] = nd
-                pred[w] = v
-                if size == heap_d.shape[0]:
-                    hd2 = np.empty(size * 2, dtype=np.float64)
-                    hv2 = np.empty(size * 2, dtype=np.int64)
-                    hd2[:size] = heap_d[:size]
-                    hv2[:size] = heap_v[:size]
-                    heap_d = hd2
-                    heap_v = hv2
-                pos = size
-                size += 1
-                while pos > 0:
-                    par = (pos - 1) // 2
-                    if heap_d[par] <= nd:
-                        break
-                    heap_d[pos] = heap_d[par]
-                    heap_v[pos] = heap_v[par]
-                    pos = par
-                heap_d[pos] = nd
-                heap_v[pos] = w
-    return dist, pred
-
-
 @njit(cache=True, inline="always")
 def _heap_push(
     hd: np.ndarray, hv: np.ndarray, size: int, d: float, v: int
@@ -159,6 +79,46 @@ def _heap_pop(hd: np.ndarray, hv: np.ndarray, size: int) -> tuple[float, int, in
     hd[pos] = ld
     hv[pos] = lv
     return d, v, size
+
+
+@njit(cache=True, nogil=True)
+def _dijkstra(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    weights: np.ndarray,
+    source: int,
+    targets: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dijkstra from ``source`` with a binary heap; stops once every target is settled."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    is_target = np.zeros(n, dtype=np.bool_)
+    left = 0
+    for t in targets:
+        if not is_target[t]:
+            is_target[t] = True
+            left += 1
+    hd = np.empty(64, dtype=np.float64)
+    hv = np.empty(64, dtype=np.int64)
+    dist[source] = 0.0
+    hd, hv, size = _heap_push(hd, hv, 0, 0.0, source)
+    while size > 0 and left > 0:
+        d, v, size = _heap_pop(hd, hv, size)
+        if done[v]:
+            continue
+        done[v] = True
+        if is_target[v]:
+            left -= 1
+        for e in range(indptr[v], indptr[v + 1]):
+            w = indices[e]
+            nd = d + weights[e]
+            if nd < dist[w]:
+                dist[w] = nd
+                pred[w] = v
+                hd, hv, size = _heap_push(hd, hv, size, nd, w)
+    return dist, pred
 
 
 @njit(cache=True, nogil=True)
