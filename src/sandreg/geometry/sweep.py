@@ -108,6 +108,41 @@ def _gcd(a: int, b: int) -> int:
 
 
 @njit(cache=True)
+def _jumps(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For every cell, the first True cell at or after it along its column (``down``;
+    ``H`` when none), the last at or before it (``up``; -1), and the same along its row
+    (``right``: ``W`` when none; ``left``: -1)."""
+    h, w = mask.shape
+    down = np.empty((h, w), dtype=np.int32)
+    up = np.empty((h, w), dtype=np.int32)
+    right = np.empty((h, w), dtype=np.int32)
+    left = np.empty((h, w), dtype=np.int32)
+    for c in range(w):
+        nxt = h
+        for r in range(h - 1, -1, -1):
+            if mask[r, c]:
+                nxt = r
+            down[r, c] = nxt
+        prv = -1
+        for r in range(h):
+            if mask[r, c]:
+                prv = r
+            up[r, c] = prv
+    for r in range(h):
+        nxt = w
+        for c in range(w - 1, -1, -1):
+            if mask[r, c]:
+                nxt = c
+            right[r, c] = nxt
+        prv = -1
+        for c in range(w):
+            if mask[r, c]:
+                prv = c
+            left[r, c] = prv
+    return down, up, right, left
+
+
+@njit(cache=True)
 def build_tables(occ: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, ...]:
     """Jump tables: the next occupied pixel and the next corner along every grid line.
 
@@ -116,61 +151,11 @@ def build_tables(occ: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, ...]
     do it for corners on the lattice lines, and ``cid`` maps a lattice point to its corner.
     """
     h, w = occ.shape
-    pdown = np.empty((h, w), dtype=np.int32)
-    pup = np.empty((h, w), dtype=np.int32)
-    pright = np.empty((h, w), dtype=np.int32)
-    pleft = np.empty((h, w), dtype=np.int32)
-    for c in range(w):
-        nxt = h
-        for r in range(h - 1, -1, -1):
-            if occ[r, c]:
-                nxt = r
-            pdown[r, c] = nxt
-        prv = -1
-        for r in range(h):
-            if occ[r, c]:
-                prv = r
-            pup[r, c] = prv
-    for r in range(h):
-        nxt = w
-        for c in range(w - 1, -1, -1):
-            if occ[r, c]:
-                nxt = c
-            pright[r, c] = nxt
-        prv = -1
-        for c in range(w):
-            if occ[r, c]:
-                prv = c
-            pleft[r, c] = prv
+    pdown, pup, pright, pleft = _jumps(occ)
     cid = np.full((h + 1, w + 1), -1, dtype=np.int32)
     for j in range(corners.shape[0]):
         cid[corners[j, 1], corners[j, 0]] = j
-    cdown = np.empty((h + 1, w + 1), dtype=np.int32)
-    cup = np.empty((h + 1, w + 1), dtype=np.int32)
-    cright = np.empty((h + 1, w + 1), dtype=np.int32)
-    cleft = np.empty((h + 1, w + 1), dtype=np.int32)
-    for x in range(w + 1):
-        nxt = h + 1
-        for y in range(h, -1, -1):
-            if cid[y, x] >= 0:
-                nxt = y
-            cdown[y, x] = nxt
-        prv = -1
-        for y in range(h + 1):
-            if cid[y, x] >= 0:
-                prv = y
-            cup[y, x] = prv
-    for y in range(h + 1):
-        nxt = w + 1
-        for x in range(w, -1, -1):
-            if cid[y, x] >= 0:
-                nxt = x
-            cright[y, x] = nxt
-        prv = -1
-        for x in range(w + 1):
-            if cid[y, x] >= 0:
-                prv = x
-            cleft[y, x] = prv
+    cdown, cup, cright, cleft = _jumps(cid >= 0)
     # summed-area table of occupied pixels: any rectangle's emptiness in O(1)
     area = np.zeros((h + 1, w + 1), dtype=np.int32)
     for r in range(h):
