@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path
-from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_mask
+from sandreg.data.sample import GOAL_RADIUS_PX, Sample
 
 
 def path_coverage(
@@ -47,17 +47,11 @@ def region_connects(
     radius: float = GOAL_RADIUS_PX,
 ) -> bool:
     """True when the region plus the two goal discs joins the goals through free pixels
-    (4-connected): what a region-guided planner needs to avoid its fallback."""
-    from scipy import ndimage
+    (4-connected): what a region-guided planner needs to avoid its fallback
+    (:func:`sandreg.geometry.regions.region_joins`, the check the planner's repair uses)."""
+    from sandreg.geometry.regions import region_joins
 
-    mask = (
-        region | disc_mask(occupied.shape, start, radius) | disc_mask(occupied.shape, goal, radius)
-    )
-    mask &= ~occupied
-    labels, _ = ndimage.label(mask, structure=ndimage.generate_binary_structure(2, 1))
-    h, w = occupied.shape
-    (ca, ra), (cb, rb) = ((min(int(p[0]), w - 1), min(int(p[1]), h - 1)) for p in (start, goal))
-    return bool(labels[ra, ca] > 0 and labels[ra, ca] == labels[rb, cb])
+    return region_joins(occupied, region, start, goal, radius)
 
 
 def dice_iou(pred: NDArray[np.bool_], label: NDArray[np.bool_]) -> tuple[float, float]:
