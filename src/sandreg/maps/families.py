@@ -310,22 +310,16 @@ def _room_walls(
         occ[y : y + wall, :] = True
     for x in xs:
         occ[:, x : x + wall] = True
-    bounds_y = [0, *ys, size]
-    bounds_x = [0, *xs, size]
-    for y0, y1 in itertools.pairwise(bounds_y):
-        for x in xs:
-            d = int(rng.integers(door[0], door[1] + 1))
-            lo, hi = y0 + wall + 1, y1 - d - 1
-            if hi > lo:
-                pos = int(rng.integers(lo, hi))
-                occ[pos : pos + d, x : x + wall] = False
-    for x0, x1 in itertools.pairwise(bounds_x):
-        for y in ys:
-            d = int(rng.integers(door[0], door[1] + 1))
-            lo, hi = x0 + wall + 1, x1 - d - 1
-            if hi > lo:
-                pos = int(rng.integers(lo, hi))
-                occ[y : y + wall, pos : pos + d] = False
+    # doors in the vertical walls, band by band; then the same on the transposed view for the
+    # horizontal walls
+    for grid, bands, walls in ((occ, ys, xs), (occ.T, xs, ys)):
+        for a0, a1 in itertools.pairwise([0, *bands, size]):
+            for x in walls:
+                d = int(rng.integers(door[0], door[1] + 1))
+                lo, hi = a0 + wall + 1, a1 - d - 1
+                if hi > lo:
+                    pos = int(rng.integers(lo, hi))
+                    grid[pos : pos + d, x : x + wall] = False
 
 
 @register_family("rooms_doors")
