@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from procs import alive, children
 from sandreg.data import build
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
@@ -163,31 +164,6 @@ def test_a_different_dataset_with_shards_is_still_refused(tmp_path) -> None:
 # ---- SIGTERM of a real `sandreg data generate --workers 2` -------------------------------
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
-def _alive(pids: list[int]) -> list[int]:
-    alive = []
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            alive.append(p)
-    return alive
-
-
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_sigterm_stops_the_workers_and_removes_temporary_files(tmp_path) -> None:
     out = tmp_path / "d"
@@ -216,7 +192,7 @@ def test_sigterm_stops_the_workers_and_removes_temporary_files(tmp_path) -> None
         workers: list[int] = []
         while time.time() < deadline and len(workers) < 2:
             time.sleep(0.2)
-            workers = _children(proc.pid)
+            workers = children(proc.pid)
         assert len(workers) >= 2, "the workers did not start"
         time.sleep(1.5)  # mid-shard: their temporary files exist
         t0 = time.perf_counter()
@@ -228,7 +204,7 @@ def test_sigterm_stops_the_workers_and_removes_temporary_files(tmp_path) -> None
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "terminated"
     time.sleep(0.3)
-    assert _alive(workers) == []
+    assert alive(workers) == []
     left = sorted(p.name for p in out.iterdir())
     assert [n for n in left if n.startswith(".")] == []  # no temporary file
     # a manifest stays only when a shard was finished (else nothing is worth resuming)

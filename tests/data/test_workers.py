@@ -11,30 +11,7 @@ from pathlib import Path
 
 import pytest
 
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
-def _alive(pids: list[int]) -> list[int]:
-    alive = []
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            alive.append(p)
-    return alive
+from procs import alive, children
 
 
 def _start(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
@@ -62,7 +39,7 @@ def _start(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     workers: list[int] = []
     while time.time() < deadline and len(workers) < 2:
         time.sleep(0.2)
-        workers = _children(proc.pid)
+        workers = children(proc.pid)
     assert len(workers) >= 2, "the workers did not start"
     time.sleep(1.0)  # let them be mid-shard
     return proc, workers
@@ -77,7 +54,7 @@ def test_ctrl_c_stops_within_2_seconds_and_leaves_no_worker(tmp_path) -> None:
     assert time.perf_counter() - t0 < 2.0
     assert proc.returncode == 130
     time.sleep(0.5)
-    assert _alive(workers) == []
+    assert alive(workers) == []
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
@@ -86,6 +63,6 @@ def test_workers_die_with_a_killed_parent(tmp_path) -> None:
     proc.kill()  # SIGKILL: no cleanup in the parent at all
     proc.wait(timeout=10)
     deadline = time.time() + 5
-    while time.time() < deadline and _alive(workers):
+    while time.time() < deadline and alive(workers):
         time.sleep(0.1)
-    assert _alive(workers) == []
+    assert alive(workers) == []
