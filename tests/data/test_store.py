@@ -12,7 +12,7 @@ import pytest
 from conftest import unprivileged
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig, make_sample
-from sandreg.data.store import DataError, Dataset, split_indices
+from sandreg.data.store import DataError, Dataset, map_key, split_codes, split_of_key
 from sandreg.errors import OutputError
 
 SMALL = GeneratorConfig(families=("blocks", "gaps", "maze"))
@@ -36,10 +36,37 @@ def test_round_trip_and_byte_identical(tmp_path) -> None:
     assert c.checksum != a.checksum
 
 
-def test_splits_are_6_2_2_and_disjoint() -> None:
-    tr, va, te = (split_indices(1000, s) for s in ("train", "val", "test"))
-    assert (len(tr), len(va), len(te)) == (600, 200, 200)
-    assert len(set(tr) | set(va) | set(te)) == 1000
+def test_splits_are_6_2_2_by_map_identity() -> None:
+    rng = np.random.default_rng(0)
+    maps = np.packbits(rng.random((3000, 16, 16)) < 0.3, axis=-1)
+    codes = split_codes(maps, (16, 16))
+    counts = np.bincount(codes, minlength=3) / len(codes)
+    assert np.allclose(counts, [0.6, 0.2, 0.2], atol=0.03), counts
+    # a sample's split is a function of its map alone: not of its position, nor of the others
+    again = split_codes(maps[::-1], (16, 16))[::-1]
+    assert np.array_equal(codes, again)
+    assert np.array_equal(split_codes(maps[1000:1010], (16, 16)), codes[1000:1010])
+    # the same bits on another grid are another map
+    assert map_key(maps[0], (16, 16)) != map_key(maps[0], (8, 32))
+    assert split_of_key(map_key(maps[7], (16, 16))) == ("train", "val", "test")[codes[7]]
+
+
+def test_samples_on_one_map_share_a_split(tmp_path) -> None:
+    ds = generate_dataset(tmp_path / "d", 30, seed=3, config=SMALL, shard_size=10, workers=1)
+    tr, va, te = (ds.split(s) for s in ("train", "val", "test"))
+    assert len(tr) + len(va) + len(te) == 30
+    assert not (set(tr) & set(va) or set(tr) & set(te) or set(va) & set(te))
+
+    def key(i: int) -> int:
+        occ = ds[i].occupied
+        return map_key(np.packbits(occ, axis=-1), occ.shape)
+
+    keys = {s: {key(int(i)) for i in ds.split(s)} for s in ("train", "val", "test")}
+    assert not (keys["train"] & keys["test"] or keys["train"] & keys["val"])
+    counts = ds.manifest["splits"]["counts"]
+    assert counts == {"train": len(tr), "val": len(va), "test": len(te)}
+    with pytest.raises(ValueError, match="unknown split"):
+        ds.split("training")
 
 
 def test_corrupted_shard_is_named(tmp_path) -> None:

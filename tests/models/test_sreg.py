@@ -10,7 +10,7 @@ import torch
 from sandreg.errors import RegistryError
 from sandreg.models import PRESETS, SRegNet, geometric_loss, preset
 from sandreg.models.checkpoint import load_model, save_checkpoint
-from sandreg.models.loss import dice_loss
+from sandreg.models.loss import dice_loss, path_recall_loss
 from sandreg.models.sreg import SRegConfig, SRegOutput
 
 
@@ -64,6 +64,28 @@ def test_loss_equals_hand_computation() -> None:
     expected = math.log(bce) + 2 * math.log(dice) + 0.5 * math.log(mse)
     assert float(terms.total) == pytest.approx(expected, rel=1e-6)
     assert float(dice_loss(target, target)) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_path_recall_term_is_the_uncovered_share_of_the_path() -> None:
+    logits = torch.tensor([[[[0.0, 2.0], [-1.0, 1.0]]]])
+    target = torch.tensor([[[[0.0, 1.0], [0.0, 1.0]]]])
+    path = torch.tensor([[[[0.0, 1.0], [1.0, 0.0]]]])
+    out = SRegOutput(logits, torch.sigmoid(logits), torch.tensor([0.5]))
+    p = torch.sigmoid(logits)[0, 0]
+    recall = 1 - (float(p[0, 1]) + float(p[1, 0])) / 2
+    three = geometric_loss(out, target, torch.tensor([0.8]), alphas=(1.0, 2.0, 0.5), eps=0.0)
+    four = geometric_loss(
+        out, target, torch.tensor([0.8]), alphas=(1.0, 2.0, 0.5, 0.3), eps=0.0, path=path
+    )
+    assert float(four.path) == pytest.approx(recall, rel=1e-6)
+    assert float(four.total) == pytest.approx(float(three.total) + 0.3 * math.log(recall))
+    # a region that covers the whole path has nothing left to recall
+    sure = SRegOutput(torch.full_like(logits, 30.0), torch.ones_like(logits), torch.tensor([0.5]))
+    assert float(path_recall_loss(sure.region, path)) == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ValueError, match="path mask"):
+        geometric_loss(out, target, torch.tensor([0.8]), alphas=(1.0, 1.0, 0.1, 0.5))
+    with pytest.raises(ValueError, match="three or four"):
+        geometric_loss(out, target, torch.tensor([0.8]), alphas=(1.0, 1.0))
 
 
 def test_checkpoint_round_trip_is_exact(tmp_path) -> None:

@@ -148,3 +148,32 @@ def test_ddp_gloo_two_processes(tiny_data, tmp_path) -> None:
     assert r.returncode == 0, r.stderr[-3000:]
     doc = read_checkpoint(out / "last.pt")
     assert doc["epoch"] == 1
+
+
+def test_path_recall_weight_trains_on_the_exact_paths(tiny_data, tmp_path) -> None:
+    import dataclasses
+
+    import numpy as np
+
+    from sandreg.data.store import Dataset
+    from sandreg.train.data import PairTensors, path_pixels
+
+    ds = Dataset.open(tiny_data)
+    idx = ds.split("train")[:5]
+    items = PairTensors([(ds, idx)], paths=True)
+    for j, k in enumerate(idx):
+        s = ds[int(k)]
+        target = items[j][1].numpy()
+        assert target.shape == (2, 256, 256)
+        assert np.array_equal(target[0], s.region.astype(np.float32))
+        mask = path_pixels(s.path, 256, 256)
+        assert np.array_equal(target[1], mask)
+        # the path mask marks the goals' pixels and lies inside the band label
+        for x, y in (s.start, s.goal):
+            assert mask[int(y), int(x)] == 1
+        assert (target[0][mask > 0] == 1).mean() > 0.95
+    cfg = dataclasses.replace(_cfg(tiny_data, tmp_path / "p", 1), alphas=(1.0, 1.0, 0.1, 0.5))
+    row = train(cfg, progress=False)
+    assert 0.0 < row["val_path"] < 1.0 and 0.0 < row["train_path"] < 1.0
+    plain = train(_cfg(tiny_data, tmp_path / "q", 1), progress=False)
+    assert plain["val_path"] == 0.0  # no mask, no term

@@ -7,7 +7,7 @@ import logging
 import math
 from typing import Any
 
-from sandreg.cli.types import bounded, device, int_range, number_triple, positive_int, workers_int
+from sandreg.cli.types import bounded, device, int_range, loss_weights, positive_int, workers_int
 from sandreg.errors import OptionError
 
 HELP = "train the S&Reg network (checkpoint every epoch, --resume)"
@@ -40,10 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--alphas",
-        type=number_triple,
+        type=loss_weights,
         default=None,
-        metavar="A1,A2,A3",
-        help="weights of log BCE, log Dice, log MSE (default 1,1,0.1)",
+        metavar="A1,A2,A3[,A4]",
+        help="weights of log BCE, log Dice, log MSE and log path recall (default 1,1,0.1,0)",
     )
     p.add_argument(
         "--seed",

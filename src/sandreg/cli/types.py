@@ -81,17 +81,17 @@ def name_list(what: str, known: Callable[[], Sequence[str]]) -> Callable[[str], 
     return parse
 
 
-def number_triple(text: str) -> tuple[float, float, float]:
-    """Three comma-separated finite numbers >= 0, not all 0 (loss weights)."""
+def loss_weights(text: str) -> tuple[float, ...]:
+    """Three or four comma-separated finite numbers >= 0, not all 0 (loss weights)."""
     parts = [s.strip() for s in text.split(",")]
     try:
         values = [float(s) for s in parts]
     except ValueError:
         values = []
-    if len(values) != 3 or not all(math.isfinite(v) and v >= 0 for v in values):
+    if len(values) not in (3, 4) or not all(math.isfinite(v) and v >= 0 for v in values):
         raise argparse.ArgumentTypeError(
-            f"expected three comma-separated numbers >= 0, got {text!r}"
+            f"expected three or four comma-separated numbers >= 0, got {text!r}"
         )
     if not any(values):
-        raise argparse.ArgumentTypeError(f"the three weights cannot all be 0, got {text!r}")
-    return values[0], values[1], values[2]
+        raise argparse.ArgumentTypeError(f"the weights cannot all be 0, got {text!r}")
+    return tuple(values)

@@ -19,13 +19,14 @@ from sandreg.data.sample import DEFAULT_BAND_PX, Sample
 from sandreg.data.store import (
     FORMAT,
     SPLIT_RULE,
+    SPLITS,
     DataError,
     Dataset,
     Shard,
     read_manifest,
     sha256_file,
     shard_name,
-    split_of,
+    split_codes,
     write_manifest,
     write_shard,
 )
@@ -424,14 +425,19 @@ def _build(
         )
         position += written
     n = position
-    splits = collections.Counter(split_of(k) for k in range(n))
+    codes = [0, 0, 0]  # split counts by map identity (SPLIT_CODES order)
+    for info in shards:
+        shard = Shard.load(root / info["file"], info["sha256"])
+        for c in split_codes(shard.a["occupied"], shard.shape):
+            codes[int(c)] += 1
+    splits = dict(zip(SPLITS, codes))
     doc.pop("finished", None)
     doc.update(
         status="complete",
         n=n,
         skipped=sorted(skipped_all, key=lambda d: d["case"]),
         shards=shards,
-        splits={"rule": SPLIT_RULE, "counts": {s: splits[s] for s in ("train", "val", "test")}},
+        splits={"rule": SPLIT_RULE, "counts": splits},
         families=dict(sorted(families.items())),
         build={
             "seconds_last_run": round(elapsed, 3),

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from sandreg.data.store import SPLITS, Dataset, split_of
+from sandreg.data.store import SPLITS, Dataset
 
 
 def dataset_stats(ds: Dataset) -> dict[str, Any]:
@@ -16,7 +16,7 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
     n = len(ds)
     euclid = np.hypot(*(a["goal"] - a["start"]).T)
     detour = a["length"] / np.maximum(euclid, 1e-12)
-    splits = [split_of(k) for k in range(n)]
+    splits = [SPLITS[int(c)] for c in ds.split_codes()]
     per: dict[str, dict[str, int]] = collections.defaultdict(lambda: dict.fromkeys(SPLITS, 0))
     for fam, sp in zip(a["family"], splits):
         per[str(fam)][sp] += 1

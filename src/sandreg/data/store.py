@@ -28,7 +28,11 @@ with ``numpy.packbits``):
 The manifest lists every shard with its sample range and SHA-256; readers check it.
 Shards are written atomically and depend only on (seed, parameters, shard index), so the same
 seed gives byte-identical shards and an interrupted generation resumes where it stopped.
-Splits (6:2:2) are by sample index: ``index % 10`` in 0-5 train, 6-7 val, 8-9 test.
+Splits (6:2:2) are by **map identity**: a sample's split is ``map_key % 10`` (0-5 train,
+6-7 val, 8-9 test), where ``map_key`` is the first 8 bytes (little-endian) of the SHA-256 of
+the map's shape and packed bits (:func:`map_key`). Samples drawn on the same map (CEMP reuses
+its maps across cases) always share a split, and a sample's split depends on nothing but its
+map, so it does not move when other samples are added, removed or skipped.
 """
 
 from __future__ import annotations
@@ -52,25 +56,35 @@ from sandreg.errors import SandregError
 FORMAT = "sandreg.dataset/1"
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
-SPLIT_RULE = "index % 10: 0-5 train, 6-7 val, 8-9 test"
+SPLIT_RULE = "map identity: sha256(map)[:8] little-endian % 10: 0-5 train, 6-7 val, 8-9 test"
+SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
 
 
 class DataError(SandregError):
     """A dataset folder or file is missing, corrupt or inconsistent."""
 
 
-def split_of(index: int) -> str:
-    r = int(index) % 10
+def map_key(packed: NDArray[np.uint8], shape: tuple[int, int]) -> int:
+    """The identity of one map: SHA-256 of its ``(H, W)`` and its packed bits, first 8 bytes."""
+    h = hashlib.sha256(np.asarray(shape, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(packed, dtype=np.uint8).tobytes())
+    return int.from_bytes(h.digest()[:8], "little")
+
+
+def split_of_key(key: int) -> str:
+    """The split of a map with identity ``key``: ``key % 10`` 0-5 train, 6-7 val, 8-9 test."""
+    r = int(key) % 10
     return "train" if r < 6 else ("val" if r < 8 else "test")
 
 
-def split_indices(n: int, split: str) -> NDArray[np.int64]:
+def split_codes(packed: NDArray[np.uint8], shape: tuple[int, int]) -> NDArray[np.int8]:
+    """:data:`SPLIT_CODES` of every map of a packed ``(N, H, ceil(W/8))`` stack."""
+    return np.array([SPLIT_CODES[split_of_key(map_key(m, shape))] for m in packed], dtype=np.int8)
+
+
+def _check_split(split: str) -> None:
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
-    idx = np.arange(n)
-    r = idx % 10
-    mask = {"train": r < 6, "val": (r >= 6) & (r < 8), "test": r >= 8}[split]
-    return idx[mask]
 
 
 def shard_name(i: int) -> str:
@@ -273,6 +287,7 @@ class Dataset:
         self._cache: dict[int, Shard] = {}
         shards = self.manifest["shards"]
         self._firsts = np.array([s["first"] for s in shards], dtype=np.int64)
+        self._splits: NDArray[np.int8] | None = None
 
     @classmethod
     def open(cls, root: str | os.PathLike[str]) -> Dataset:
@@ -322,9 +337,20 @@ class Dataset:
             for k in range(len(shard)):
                 yield shard.sample(k)
 
+    def split_codes(self) -> NDArray[np.int8]:
+        """Every sample's split as a :data:`SPLIT_CODES` value (by map identity; cached)."""
+        if self._splits is None:
+            codes = []
+            for i in range(len(self.manifest["shards"])):
+                shard = self.shard(i)
+                codes.append(split_codes(shard.a["occupied"], shard.shape))
+            self._splits = np.concatenate(codes) if codes else np.zeros(0, np.int8)
+        return self._splits
+
     def split(self, name: str) -> NDArray[np.int64]:
-        """Sample indices of ``train``, ``val`` or ``test``."""
-        return split_indices(len(self), name)
+        """Sample indices of ``train``, ``val`` or ``test`` (by map identity, see the module)."""
+        _check_split(name)
+        return np.flatnonzero(self.split_codes() == SPLIT_CODES[name]).astype(np.int64)
 
     def verify(self) -> None:
         """Check every shard against the manifest's checksums (raises DataError)."""

@@ -9,8 +9,9 @@ import torch.nn.functional as F
 
 from sandreg.models.sreg import SRegOutput
 
-DEFAULT_ALPHAS = (1.0, 1.0, 0.1)
-"""Weights (BCE, Dice, MSE) of the log-losses; chosen by the ablation in docs/MODEL.md."""
+DEFAULT_ALPHAS: tuple[float, ...] = (1.0, 1.0, 0.1)
+"""Weights (BCE, Dice, MSE[, path recall]) of the log-losses; chosen by the ablations in
+docs/MODEL.md. A missing fourth weight is 0."""
 
 
 class LossTerms(NamedTuple):
@@ -18,6 +19,8 @@ class LossTerms(NamedTuple):
     bce: torch.Tensor
     dice: torch.Tensor
     mse: torch.Tensor
+    path: torch.Tensor
+    """1 - the share of the exact path's pixels the region covers (0 without a path mask)."""
 
 
 def dice_loss(prob: torch.Tensor, target: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
@@ -28,29 +31,57 @@ def dice_loss(prob: torch.Tensor, target: torch.Tensor, eps: float = 1e-7) -> to
     return (1.0 - 2.0 * inter / (denom + eps)).mean()
 
 
+def path_recall_loss(prob: torch.Tensor, path: torch.Tensor) -> torch.Tensor:
+    """``1 - sum(p * S) / sum(S)`` per sample, averaged: S marks the exact path's pixels.
+
+    A skeleton-recall term (the band label's skeleton is the path itself): it is 0 only when
+    the predicted region covers every pixel the optimal path crosses, which is what joins
+    the goals; Dice alone barely notices a thin break at a door.
+    """
+    dims = tuple(range(1, prob.ndim))
+    covered = (prob * path).sum(dims) / path.sum(dims).clamp_min(1.0)
+    return 1.0 - covered.mean()
+
+
 def geometric_loss(
     out: SRegOutput,
     region: torch.Tensor,
     length: torch.Tensor,
-    alphas: tuple[float, float, float] = DEFAULT_ALPHAS,
+    alphas: tuple[float, ...] = DEFAULT_ALPHAS,
     eps: float = 1e-8,
+    path: torch.Tensor | None = None,
 ) -> LossTerms:
-    """``sum_i alpha_i * log(L_i)`` over BCE (Eq. 6), Dice (Eqs. 7-9) and MSE (Eq. 10).
+    """``sum_i alpha_i * log(L_i)`` over BCE (Eq. 6), Dice (Eqs. 7-9), MSE (Eq. 10) and,
+    beyond the paper, path recall (:func:`path_recall_loss`).
 
     Args:
         out: the network's output.
         region: ``(B, 1, H, W)`` target region in {0, 1}.
         length: ``(B,)`` target length, normalised like the network's output.
-        alphas: the importance of each loss (Eq. 11).
+        alphas: the importance of each loss (Eq. 11): three weights, or four with the path
+            recall's.
+        path: ``(B, 1, H, W)`` the exact path's pixels in {0, 1}; needed when the fourth
+            weight is not 0.
 
     BCE is the pixel mean rather than Eq. 6's sum: inside a logarithm the two differ by a
     constant, so their gradients are the same.
     """
+    if len(alphas) not in (3, 4):
+        raise ValueError(f"alphas must hold three or four weights, got {len(alphas)}")
     logits = out.region_logits.float()
     target = region.float()
     bce = F.binary_cross_entropy_with_logits(logits, target)
-    dice = dice_loss(torch.sigmoid(logits), target)
+    prob = torch.sigmoid(logits)
+    dice = dice_loss(prob, target)
     mse = F.mse_loss(out.length.float(), length.float())
-    a1, a2, a3 = alphas
+    a1, a2, a3 = alphas[:3]
+    a4 = alphas[3] if len(alphas) == 4 else 0.0
     total = a1 * torch.log(bce + eps) + a2 * torch.log(dice + eps) + a3 * torch.log(mse + eps)
-    return LossTerms(total, bce, dice, mse)
+    recall = torch.zeros((), device=logits.device)
+    if path is not None:
+        recall = path_recall_loss(prob, path.float())
+    elif a4:
+        raise ValueError("a path recall weight needs the path mask (path=...)")
+    if a4:
+        total = total + a4 * torch.log(recall + eps)
+    return LossTerms(total, bce, dice, mse, recall)

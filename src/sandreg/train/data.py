@@ -18,10 +18,41 @@ def _disc_offsets(radius: float) -> NDArray[np.int64]:
     return np.stack([dy.ravel(), dx.ravel()], axis=1)
 
 
+def _dataset_paths(ds: Dataset) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Every sample's exact path: points ``(P, 2)`` and offsets ``(N + 1,)`` over all shards."""
+    points, offsets, base = [], [np.zeros(1, np.int64)], 0
+    for i in range(len(ds.manifest["shards"])):
+        a = ds.shard(i).a
+        off = a["path_offsets"].astype(np.int64)
+        points.append(a["path_points"][off[0] : off[-1]])
+        offsets.append(off[1:] - off[0] + base)
+        base += int(off[-1] - off[0])
+    return np.concatenate(points), np.concatenate(offsets)
+
+
+def path_pixels(points: NDArray[np.float64], height: int, width: int) -> NDArray[np.float32]:
+    """A ``(height, width)`` mask of the pixels a polyline ``(x, y)`` passes through
+    (sampled every 1/4 px along each segment)."""
+    mask = np.zeros((height, width), np.float32)
+    xy = np.asarray(points, np.float64).reshape(-1, 2)
+    if len(xy) > 1:
+        a, b = xy[:-1], xy[1:]
+        steps = np.maximum(np.ceil(np.hypot(*(b - a).T) * 4).astype(np.int64), 1)
+        seg = np.repeat(np.arange(len(a)), steps + 1)
+        t = np.concatenate([np.linspace(0.0, 1.0, n + 1) for n in steps])
+        xy = a[seg] + t[:, None] * (b[seg] - a[seg])
+    cols = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, width - 1)
+    rows = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, height - 1)
+    mask[rows, cols] = 1.0
+    return mask
+
+
 class PairTensors(torch.utils.data.Dataset):
     """Samples from one or more datasets (and index subsets) as network tensors.
 
-    Items are ``(image (3, H, W) float in [0, 1], region (1, H, W) float, length_norm, index)``;
+    Items are ``(image (3, H, W) float in [0, 1], target (C, H, W) float, length_norm,
+    index)``: the target's channel 0 is the region label and, with ``paths``, channel 1 the
+    pixels of the exact path (:func:`path_pixels`, for the path recall loss);
     ``length_norm`` is the exact length divided by the map's diagonal.  With ``augment``,
     each item is flipped/rotated by one of the 8 symmetries of the square, drawn from
     ``(seed, epoch, index)`` so that runs (and resumed runs) are reproducible.
@@ -33,6 +64,7 @@ class PairTensors(torch.utils.data.Dataset):
         *,
         augment: bool = False,
         seed: int = 0,
+        paths: bool = False,
     ) -> None:
         occ, reg, start, goal, length, origin = [], [], [], [], [], []
         for ds, idx in parts:
@@ -49,6 +81,16 @@ class PairTensors(torch.utils.data.Dataset):
         self.goal = np.concatenate(goal)
         self.length = np.concatenate(length)
         self.source_index = np.concatenate(origin)
+        self.paths = paths
+        if paths:
+            pts, offs = [], [np.zeros(1, np.int64)]
+            for ds, idx in parts:
+                points, offsets = _dataset_paths(ds)
+                for k in np.asarray(idx):
+                    pts.append(points[offsets[k] : offsets[k + 1]])
+                    offs.append(np.array([offs[-1][-1] + len(pts[-1])]))
+            self.path_points = np.concatenate(pts) if pts else np.zeros((0, 2))
+            self.path_offsets = np.concatenate(offs)
         self.width = self.occupied.shape[-1] * 8
         self.height = self.occupied.shape[1]
         self.diagonal = float(np.hypot(self.width, self.height))
@@ -83,6 +125,9 @@ class PairTensors(torch.utils.data.Dataset):
         img = self._image(k)
         region = np.unpackbits(self.region[k], axis=-1, count=self.width).astype(np.float32)
         region = region[None]
+        if self.paths:
+            pts = self.path_points[self.path_offsets[k] : self.path_offsets[k + 1]]
+            region = np.stack([region[0], path_pixels(pts, self.height, self.width)])
         if self.augment:
             g = np.random.default_rng([self.seed, self.epoch, int(k)])
             rot, flip = int(g.integers(4)), bool(g.integers(2))

@@ -64,7 +64,7 @@ class TrainConfig:
     epochs: int = 15
     batch_size: int = 16
     lr: float = 3e-4
-    alphas: tuple[float, float, float] = DEFAULT_ALPHAS
+    alphas: tuple[float, ...] = DEFAULT_ALPHAS
     seed: int = 0
     device: str = "cpu"
     precision: str = "auto"
@@ -187,8 +187,9 @@ def build_datasets(cfg: TrainConfig) -> tuple[PairTensors, PairTensors, list[str
             va = _subset(va, max(1, cfg.max_val // len(dsets)), cfg.seed + 100 + k)
         train_parts.append((ds, tr))
         val_parts.append((ds, va))
-    train = PairTensors(train_parts, augment=cfg.augment, seed=cfg.seed)
-    val = PairTensors(val_parts, augment=False, seed=cfg.seed)
+    paths = len(cfg.alphas) == 4 and cfg.alphas[3] > 0
+    train = PairTensors(train_parts, augment=cfg.augment, seed=cfg.seed, paths=paths)
+    val = PairTensors(val_parts, augment=False, seed=cfg.seed, paths=paths)
     return train, val, [ds.checksum for ds in dsets]
 
 
@@ -196,16 +197,20 @@ def _batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
     return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
 
 
-def _collate(ds: PairTensors, idx: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:
+def _collate(
+    ds: PairTensors, idx: np.ndarray, device: str
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Image, region label, normalised length and (when ``ds.paths``) the path mask."""
     items = [ds[int(k)] for k in idx]
     x = (
         torch.stack([it[0] for it in items])
         .to(device)
         .contiguous(memory_format=torch.channels_last)
     )
-    y = torch.stack([it[1] for it in items]).to(device)
+    target = torch.stack([it[1] for it in items]).to(device)
     length = torch.stack([it[2] for it in items]).to(device)
-    return x, y, length
+    path = target[:, 1:2] if target.shape[1] > 1 else None
+    return x, target[:, :1], length, path
 
 
 def _rank_world() -> tuple[int, int]:
@@ -219,15 +224,15 @@ def evaluate_tensors(
 ) -> dict[str, float]:
     """Validation losses and headline metrics on ``ds`` (lengths reported in pixels)."""
     model.eval()
-    sums = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0}
+    sums = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0, "path": 0.0}
     rel, dice_scores = [], []
     n = 0
     with torch.no_grad():
         for idx in _batches(np.arange(len(ds)), max(cfg.batch_size, 32)):
-            x, y, length = _collate(ds, idx, cfg.device)
+            x, y, length, path = _collate(ds, idx, cfg.device)
             with autocast(cfg.device, precision):
                 out = model(x)
-            terms = geometric_loss(out, y, length, cfg.alphas)
+            terms = geometric_loss(out, y, length, cfg.alphas, path=path)
             for k, v in zip(sums, terms):
                 sums[k] += v.item() * len(idx)
             pred = out.length.float() * ds.diagonal
@@ -356,12 +361,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 file=sys.stderr,
                 dynamic_ncols=True,
             )
-        run = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0}
+        run = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0, "path": 0.0}
         for i, idx in enumerate(batches):
-            x, y, length = _collate(train_ds, idx, cfg.device)
+            x, y, length, path = _collate(train_ds, idx, cfg.device)
             with autocast(cfg.device, precision):
                 out_t = net(x)
-            terms = geometric_loss(out_t, y, length, cfg.alphas)
+            terms = geometric_loss(out_t, y, length, cfg.alphas, path=path)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()
