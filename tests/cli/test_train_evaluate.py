@@ -12,6 +12,7 @@ import pytest
 
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
+from sandreg.data.store import Dataset
 
 TINY = [
     "--set",
@@ -75,9 +76,10 @@ def test_evaluate_on_our_split(trained) -> None:
     m = json.loads((out / "metrics.json").read_text())
     for key in ("n", "median_rel_error", "mae", "mse", "mse_euclidean", "dice", "iou", "coverage"):
         assert key in m
-    assert m["n"] == 6  # the test split of 30 samples
+    n_test = len(Dataset.open(trained / "ds").split("test"))  # by map identity
+    assert m["n"] == n_test > 0
     rows = list(csv.DictReader(open(out / "predictions.csv")))
-    assert len(rows) == 6 and set(rows[0]) >= {"case", "predicted", "exact", "euclidean"}
+    assert len(rows) == n_test and set(rows[0]) >= {"case", "predicted", "exact", "euclidean"}
     assert all(float(r["exact"]) >= float(r["euclidean"]) - 1e-6 for r in rows)
     for f in ("lengths.png", "regions.png"):
         assert (out / f).stat().st_size > 5000

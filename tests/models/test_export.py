@@ -56,3 +56,14 @@ def test_export_refuses_an_unknown_precision(tmp_path) -> None:
     with pytest.raises(ValueError, match="precision"):
         export_onnx(tmp_path / "m.onnx", precision="int4")
     assert not list(tmp_path.iterdir())
+
+
+def test_int8_calibrates_on_the_families_a_model_was_trained_on() -> None:
+    from sandreg.maps.families import PAPER_FAMILIES
+    from sandreg.models.export import calibration_families
+
+    assert calibration_families({}) == tuple(PAPER_FAMILIES)  # checkpoints before the record
+    doc = {"train_families": ["caves", "cemp", "maze", "no-such-family"]}
+    assert calibration_families(doc) == ("caves", "maze")
+    assert calibration_families({"info": doc}) == ("caves", "maze")
+    assert calibration_families({"train_families": ["cemp"]}) == tuple(PAPER_FAMILIES)

@@ -250,7 +250,7 @@ def export_weights(
         k: (v.half() if half and v.is_floating_point() else v) for k, v in doc["state_dict"].items()
     }
     kept: dict[str, Any] = {
-        k: doc[k] for k in ("epoch", "data_checksum", "train_config") if k in doc
+        k: doc[k] for k in ("epoch", "data_checksum", "train_config", "train_families") if k in doc
     }
     out = {
         "model_name": doc["model_name"],

@@ -13,10 +13,10 @@ SHA-256 of the ``.pt`` file it came from.
 Precisions:
 
 * ``int8`` (shipped): static QDQ quantisation (per-channel int8 weights, uint8
-  activations, percentile calibration on 128 inputs drawn from sandreg's own map families,
-  seed 0), leaving the first convolution, the segmentation convolution and the fully
-  connected layers in float.  About 1.6x faster than float32 on the CPU; the accuracy is
-  measured in docs/MODEL.md.
+  activations, percentile calibration on 128 inputs drawn from the map families the model
+  was trained on (:func:`calibration_families`), seed 0), leaving the first convolution,
+  the segmentation convolution and the fully connected layers in float.  About 1.6x faster
+  than float32 on the CPU; the accuracy is measured in docs/MODEL.md.
 * ``fp32``: float32 throughout (batch norm folded into the convolutions by the exporter;
   lengths agree with PyTorch's to about 1e-4 relative).
 """
@@ -30,6 +30,7 @@ import json
 import os
 import tempfile
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,7 @@ from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
 from sandreg.models.blocks import DecodeBlock
-from sandreg.models.checkpoint import load_model, shipped_weights_path
+from sandreg.models.checkpoint import load_model, read_checkpoint, shipped_weights_path
 from sandreg.models.sreg import SRegNet
 
 OPSET = 17
@@ -90,16 +91,36 @@ def _export(model: SRegNet, example: torch.Tensor, buf: io.BytesIO) -> None:
     )
 
 
-def calibration_images(n: int = CALIBRATION_INPUTS, seed: int = 0) -> NDArray[np.float32]:
-    """``(n, 3, 256, 256)`` network inputs on maps of every family, two random free goals."""
+def calibration_families(doc: dict[str, Any]) -> tuple[str, ...]:
+    """The map families to calibrate a checkpoint on: those it records it was trained on
+    (``train_families``, at the top level or in a shipped file's ``info``) that sandreg still
+    draws, else the paper's seven, which checkpoints from before the record were trained on.
+
+    Calibrating on families the model never saw costs accuracy: the shipped weights
+    calibrated on all fourteen families have a median length error of 1.72% on 300 CEMP
+    TEST/SEEN cases, against 1.14% calibrated on their own seven (docs/MODEL.md).
+    """
+    from sandreg.maps.families import PAPER_FAMILIES, list_families
+
+    recorded = doc.get("train_families") or dict(doc.get("info") or {}).get("train_families")
+    known = set(list_families())
+    families = tuple(f for f in (recorded or ()) if f in known)
+    return families or tuple(PAPER_FAMILIES)
+
+
+def calibration_images(
+    n: int = CALIBRATION_INPUTS, seed: int = 0, families: Sequence[str] | None = None
+) -> NDArray[np.float32]:
+    """``(n, 3, 256, 256)`` network inputs on maps of ``families`` in turn (default: all
+    families), two random free goals each."""
     from sandreg.data.sample import render_input
     from sandreg.maps.families import generate_map, list_families
 
     rng = np.random.default_rng(seed)
-    families = list_families()
+    fams = list(families) if families else list_families()
     out = np.empty((n, 3, 256, 256), dtype=np.float32)
     for k in range(n):
-        occ = generate_map(families[k % len(families)], rng)
+        occ = generate_map(fams[k % len(fams)], rng)
         rows, cols = np.nonzero(~occ)
         i, j = rng.choice(len(rows), 2, replace=False)
         a = np.array([cols[i] + 0.5, rows[i] + 0.5])
@@ -108,7 +129,7 @@ def calibration_images(n: int = CALIBRATION_INPUTS, seed: int = 0) -> NDArray[np
     return out
 
 
-def _quantize_int8(proto: Any, workdir: Path) -> Any:
+def _quantize_int8(proto: Any, workdir: Path, families: Sequence[str]) -> Any:
     """Static int8 QDQ quantisation of the float graph ``proto`` (see the module docstring)."""
     import onnx
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -123,11 +144,11 @@ def _quantize_int8(proto: Any, workdir: Path) -> Any:
         n.name for k, n in enumerate(nodes) if k == 0 or "seg_head" in n.name or n.op_type == "Gemm"
     ]
     with contextlib.redirect_stdout(io.StringIO()):  # the calibrator prints its settings
-        _quantize(prep, dst, keep_float)
+        _quantize(prep, dst, keep_float, calibration_images(families=families))
     return onnx.load(str(dst))
 
 
-def _quantize(prep: Path, dst: Path, keep_float: list[str]) -> None:
+def _quantize(prep: Path, dst: Path, keep_float: list[str], images: NDArray[np.float32]) -> None:
     from onnxruntime.quantization import (
         CalibrationDataReader,
         CalibrationMethod,
@@ -151,7 +172,7 @@ def _quantize(prep: Path, dst: Path, keep_float: list[str]) -> None:
     quantize_static(
         str(prep),
         str(dst),
-        Reader(calibration_images()),
+        Reader(images),
         quant_format=QuantFormat.QDQ,
         per_channel=True,
         activation_type=QuantType.QUInt8,
@@ -175,6 +196,7 @@ def export_onnx(
 
     src = Path(weights) if weights is not None else shipped_weights_path()
     model = load_model(src).eval()
+    families = calibration_families(read_checkpoint(src))
     size = model.config.input_size
     example = torch.rand(2, 3, size, size)
     buf = io.BytesIO()
@@ -184,7 +206,7 @@ def export_onnx(
     proto = onnx.load_from_string(buf.getvalue())
     if precision == "int8":
         with tempfile.TemporaryDirectory() as tmp:
-            proto = _quantize_int8(proto, Path(tmp))
+            proto = _quantize_int8(proto, Path(tmp), families)
     meta = {
         "model_name": model.model_name,
         "config": json.dumps(model.config.to_dict(), sort_keys=True),
@@ -193,6 +215,8 @@ def export_onnx(
         "precision": precision,
         "region_resolution": str(size // model.config.input_downsample),
     }
+    if precision == "int8":
+        meta["calibration_families"] = ",".join(families)
     del proto.metadata_props[:]
     for key, value in meta.items():
         entry = proto.metadata_props.add()

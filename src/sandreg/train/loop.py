@@ -274,6 +274,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         out.mkdir(parents=True, exist_ok=True)
 
     train_ds, val_ds, checksums = build_datasets(cfg)
+    train_families = sorted(
+        {f for d in cfg.data for f in Dataset.open(d).manifest.get("families", {})}
+    )
     model_cfg = dataclasses.replace(preset(cfg.preset), **cfg.model_overrides)
     torch.manual_seed(cfg.seed)  # the initial weights depend on the seed alone
     model = SRegNet(model_cfg).to(cfg.device)
@@ -409,6 +412,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 rng={"torch": torch.get_rng_state(), "numpy_seed": [cfg.seed, epoch + 1]},
                 data_checksum=checksums,
                 train_config=cfg.to_dict(),
+                train_families=train_families,
             )
             writers: dict[str, Callable[[Path], object]] = {
                 "last.pt": functools.partial(write_checkpoint_file, doc=doc),
