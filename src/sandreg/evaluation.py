@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path
 from sandreg.data.sample import GOAL_RADIUS_PX, Sample
+from sandreg.models.pairs import at_least_straight
 
 
 def path_coverage(
@@ -75,6 +76,7 @@ class Evaluation:
         exact = np.array([c["exact"] for c in self.cases])
         eucl = np.array([c["euclidean"] for c in self.cases])
         cov = np.array([c["coverage"] for c in self.cases])
+        raw = np.array([c.get("network", c["predicted"]) for c in self.cases])
         rel = np.abs(pred - exact) / exact
         rel_e = np.abs(eucl - exact) / exact
         mse, mse_e = float(np.mean((pred - exact) ** 2)), float(np.mean((eucl - exact) ** 2))
@@ -118,6 +120,8 @@ class Evaluation:
             "mse_ratio_to_euclidean": mse / mse_e if mse_e else float("nan"),
             "mae_euclidean": float(np.mean(np.abs(eucl - exact))),
             "median_rel_error_euclidean": float(np.median(rel_e)),
+            "median_rel_error_network": float(np.median(np.abs(raw - exact) / exact)),
+            "below_straight_line": float(np.mean(raw < eucl)),
             "dice": float(np.mean([c["dice"] for c in self.cases])),
             "iou": float(np.mean([c["iou"] for c in self.cases])),
             "coverage": float(np.mean(cov)),
@@ -144,10 +148,12 @@ def evaluate_samples(
         for s, reg, length in zip(batch, regions, lengths):
             hard = reg >= 0.5
             dice, iou = dice_iou(hard, s.region)
+            used = float(at_least_straight(np.array([length]), s.start[None], s.goal[None])[0])
             ev.cases.append(
                 {
                     "case": s.case,
-                    "predicted": float(length / s.scale),
+                    "predicted": used / s.scale,  # what the planners use
+                    "network": float(length / s.scale),  # the network's own output
                     "exact": float(s.source_length),
                     "euclidean": float(s.euclidean / s.scale),
                     "dice": dice,
@@ -197,6 +203,7 @@ def write_report(
             cols = [
                 "case",
                 "predicted",
+                "network",
                 "exact",
                 "euclidean",
                 "dice",

@@ -81,6 +81,10 @@ def test_evaluate_on_our_split(trained) -> None:
     rows = list(csv.DictReader(open(out / "predictions.csv")))
     assert len(rows) == n_test and set(rows[0]) >= {"case", "predicted", "exact", "euclidean"}
     assert all(float(r["exact"]) >= float(r["euclidean"]) - 1e-6 for r in rows)
+    # planners never use a length below the straight line; the network's own output is kept
+    assert all(float(r["predicted"]) >= float(r["euclidean"]) - 1e-4 for r in rows)
+    assert all(float(r["predicted"]) >= float(r["network"]) - 1e-4 for r in rows)
+    assert 0.0 <= m["below_straight_line"] <= 1.0 and m["median_rel_error_network"] > 0
     for f in ("lengths.png", "regions.png"):
         assert (out / f).stat().st_size > 5000
 

@@ -12,7 +12,7 @@ import pytest
 from sandreg.data.sample import render_input
 from sandreg.errors import OptionError
 from sandreg.maps import OccupancyMap
-from sandreg.models.pairs import PairRenderer
+from sandreg.models.pairs import PairRenderer, at_least_straight
 from sandreg.models.runtime import OnnxPredictor, resolve_runtime, shipped_onnx_path
 from sandreg.planners.predictor import PairPredictor
 from sandreg.scenarios import load_scenario
@@ -66,6 +66,21 @@ def test_predictions_come_back_in_the_map_frame(torch_predictor) -> None:
     straight = float(np.hypot(*(pairs[0, 1] - pairs[0, 0])))
     assert 0.8 * straight < pred.lengths[0] < 2.0 * straight
     assert set(pred.timings) == {"render", "inference"}
+
+
+def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
+    a, b = rng.uniform(0, 100, (2, 50, 2))
+    raw = np.hypot(*(b - a).T) * rng.uniform(0.5, 1.5, 50)
+    out = at_least_straight(raw, a, b)
+    straight = np.hypot(*(b - a).T)
+    assert np.array_equal(out, np.maximum(raw, straight))
+    assert (out < raw).sum() == 0 and (out > raw).sum() == (raw < straight).sum() > 0
+    # through the real predictor: on every pair of a scenario, the lengths clear the segment
+    sc = load_scenario("complex")
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    pred = OnnxPredictor().predict_pairs(sc.map, pairs)
+    assert np.all(pred.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
 
 
 def test_runtime_choice() -> None:

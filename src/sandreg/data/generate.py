@@ -11,13 +11,13 @@ to it, a *detour* draw (probability ``detour_share``) takes the pair with the la
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sandreg.data.sample import DEFAULT_BAND_PX, GOAL_RADIUS_PX, Sample, band_mask
 from sandreg.geometry.oracle import VisibilityGraph
-from sandreg.maps.families import PAPER_FAMILIES, generate_map, get_family
+from sandreg.maps.families import generate_map, get_family, list_families
 
 GENERATOR_VERSION = "1"
 
@@ -27,7 +27,8 @@ class GeneratorConfig:
     """Parameters of sample generation (all stored in the dataset manifest)."""
 
     size: int = 256
-    families: tuple[str, ...] = PAPER_FAMILIES
+    families: tuple[str, ...] = field(default_factory=lambda: tuple(list_families()))
+    """The mix (default: every registered family, as ``sandreg data generate``)."""
     family_weights: tuple[float, ...] | None = None
     band_px: float = DEFAULT_BAND_PX
     n_candidates: int = 40

@@ -14,8 +14,9 @@ every two free points are mutually reachable.
 | ``narrow`` | 2-4 thick walls (10-24 px) with 1-2 narrow passages (4-8 px) each |
 | ``maze`` | a perfect maze on a grid of 5-8 cells a side, walls 4-8 px, 0-6 extra openings |
 
-Families like the maps people plan on (registered, but not in the default training mix
-``PAPER_FAMILIES``; pick them with ``sandreg data generate --families``):
+Families like the maps people plan on (issue 10). The default mix of ``sandreg data
+generate`` and ``GeneratorConfig`` is all fourteen; ``PAPER_FAMILIES`` names the seven
+above, on which the first shipped weights were trained:
 
 | family | what it draws (sizes at 256 px) |
 |---|---|
@@ -225,10 +226,10 @@ def maze(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     return occ
 
 
-# --- families like the maps people plan on (issue 10; not in the default training mix) ------
+# --- families like the maps people plan on (issue 10) -----------------------------------------
 
 PAPER_FAMILIES = ("blocks", "gaps", "gaps_and_blocks", "bugtrap", "multi_bugtrap", "narrow", "maze")
-"""The seven original families: the default of ``sandreg data generate``."""
+"""The seven original families (the first shipped weights' training mix)."""
 
 
 def _perfect_maze(rng: np.random.Generator, n_rows: int, n_cols: int) -> tuple[NDArray, NDArray]:
