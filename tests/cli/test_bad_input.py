@@ -46,6 +46,7 @@ EVAL = ["evaluate", "--data", "{ds}", "--out", "r"]
 BPL = ["bench", "planners", "--json", "b.json"]
 BSR = ["bench", "sreg", "--json", "b.json"]
 BPA = ["bench", "paper", "--out", "p"]
+BIN = ["bench", "inference", "--json", "b.json"]
 ONNX = ["export-onnx", "--out", "m.onnx"]
 
 # (arguments, what the one line must name)
@@ -313,6 +314,19 @@ CASES: list[tuple[list[str], str]] = [
     (["bench", "paper", "--out", "{file}"], "notes.txt"),
     (["bench", "paper", "--out", "{file}/p"], "notes.txt"),
     (["bench", "paper", "--out", "{missing}/p"], "missing"),
+    # bench inference
+    ([*BIN, "--weights", "{missing}.onnx"], "missing.onnx"),
+    ([*BIN, "--weights", "{file}"], "notes.txt"),
+    ([*BIN, "--weights", ","], "--weights"),
+    ([*BIN, "--scenario", "bogus"], "--scenario"),
+    ([*BIN, "--threads", "0"], "--threads"),
+    ([*BIN, "--threads", "1,x"], "--threads"),
+    ([*BIN, "--threads", HUGE], "--threads"),
+    ([*BIN, "--spin", "maybe"], "--spin"),
+    ([*BIN, "--batch-size", "0"], "--batch-size"),
+    ([*BIN, "--repeats", HUGE], "--repeats"),
+    (["bench", "inference", "--json", "{dir}"], "empty"),
+    (["bench", "inference", "--json", "{file}/b.json"], "notes.txt"),
     # export-onnx
     (["export-onnx"], "--out"),
     ([*ONNX, "--precision", "int4"], "--precision"),
@@ -337,6 +351,7 @@ UNWRITABLE: list[tuple[list[str], str]] = [
     (["bench", "planners", "--json", "{ro}/b.json"], "ro"),
     (["bench", "sreg", "--json", "{ro}/b.json"], "ro"),
     (["bench", "paper", "--out", "{ro}/p"], "ro"),
+    (["bench", "inference", "--json", "{ro}/b.json"], "ro"),
     (["export-onnx", "--out", "{ro}/m.onnx"], "ro"),
 ]
 

@@ -139,3 +139,46 @@ def test_bench_oracle_table_json_and_no_peer_beats_the_exact_lengths(tmp_path) -
         text=True,
     )
     assert r.returncode == 2 and "unknown map 'nowhere'" in r.stderr
+
+
+def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
+    out = tmp_path / "i.json"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sandreg",
+            "bench",
+            "inference",
+            "--scenario",
+            "simple",
+            "--threads",
+            "1,2",
+            "--spin",
+            "both",
+            "--repeats",
+            "2",
+            "--json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "busy / idle" in r.stdout and "sreg-compact.onnx" in r.stdout
+    doc = json.loads(out.read_text())
+    assert doc["pairs"] == 10 and doc["batch_size"] == 8
+    assert {(row["threads"], row["spin"]) for row in doc["rows"]} == {
+        (1, False),
+        (1, True),
+        (2, False),
+        (2, True),
+    }
+    for row in doc["rows"]:
+        for load in ("idle", "one core busy"):
+            assert len(row[load]["ms_per_pair"]) == 2
+            assert row[load]["median_ms_per_pair"] > 0
+        assert row["busy_over_idle"] == pytest.approx(
+            row["one core busy"]["median_ms_per_pair"] / row["idle"]["median_ms_per_pair"]
+        )

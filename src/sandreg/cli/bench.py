@@ -82,6 +82,67 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     orc.add_argument("--no-peers", action="store_true", help="the oracle only")
     orc.add_argument("--json", default="bench-oracle.json", metavar="OUT")
     orc.set_defaults(_action=_oracle)
+    inf = sub.add_parser("inference", help="the network's ms per goal pair, idle and under load")
+    inf.add_argument(
+        "--weights",
+        default=None,
+        metavar="A.onnx[,B.onnx]",
+        help="ONNX files to compare (default: the shipped one)",
+    )
+    inf.add_argument("--scenario", type=SCENARIOS, default="complex", help="its goals' pairs")
+    inf.add_argument(
+        "--threads", type=_int_list, default=None, help="e.g. 1,2 (default: the usable cores)"
+    )
+    inf.add_argument(
+        "--spin", choices=("no", "yes", "both"), default="no", help="idle threads spin"
+    )
+    inf.add_argument("--batch-size", type=int_range(1, 1024), default=8)
+    inf.add_argument("--repeats", type=int_range(1, 1000), default=5)
+    inf.add_argument("--no-busy", action="store_true", help="skip the one-core-busy run")
+    inf.add_argument("--json", default="bench-inference.json", metavar="OUT")
+    inf.set_defaults(_action=_inference)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(1 <= v <= 256 for v in values):
+        raise argparse.ArgumentTypeError(f"expected integers from 1 to 256, got {text!r}")
+    return values
+
+
+def _inference(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sandreg._atomic import check_writable
+    from sandreg.bench.inference import bench_inference, format_table
+
+    check_writable(args.json)
+    weights: list[str | None] = [None]
+    if args.weights is not None:
+        given = [w.strip() for w in args.weights.split(",") if w.strip()]
+        if not given:
+            raise OptionError("--weights: give at least one .onnx file")
+        for w in given:
+            if not Path(w).is_file():
+                raise OptionError(f"--weights: file not found: {w}")
+            if not w.endswith(".onnx"):
+                raise OptionError(f"--weights: {w} is not an .onnx file")
+        weights = list(given)
+    spin = {"no": [False], "yes": [True], "both": [False, True]}[args.spin]
+    doc = bench_inference(
+        weights,
+        scenario=args.scenario.split(",")[0],
+        threads=args.threads or [None],
+        spin=spin,
+        batch_size=args.batch_size,
+        repeats=args.repeats,
+        busy=not args.no_busy,
+        progress=lambda s: print(f"  {s}", file=sys.stderr),
+    )
+    return _emit(format_table(doc), doc, args.json)
 
 
 def _oracle(args: argparse.Namespace) -> int:

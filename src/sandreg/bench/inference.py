@@ -1,0 +1,149 @@
+"""``sandreg bench inference``: the network's time per goal pair, as the planner pays it.
+
+Every pair of a scenario's goals goes through ``predict_pairs`` (drawing the inputs, the
+forward pass in batches, the regions kept as the planner keeps them), for each ONNX file,
+thread count and spin setting asked for; the figure is the median over repeats of the whole
+call's time divided by the pairs. Each setting runs on an idle machine and, with ``busy``,
+again while a second process spins on one core (another job holding a core: the case where
+a thread policy can collapse). The settings alternate within each repeat, so they share
+whatever else the machine does, and ratios between them are side by side.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _spin(stop: Any) -> None:  # pragma: no cover - runs in the busy process
+    x = 0
+    while not stop.is_set():
+        x += 1
+
+
+class _Busy:
+    """A second process spinning on one core while the block runs."""
+
+    def __enter__(self) -> _Busy:
+        ctx = mp.get_context("spawn")
+        self.stop = ctx.Event()
+        self.proc = ctx.Process(target=_spin, args=(self.stop,), daemon=True)
+        self.proc.start()
+        time.sleep(0.3)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():  # pragma: no cover
+            self.proc.kill()
+
+
+def bench_inference(
+    weights: Sequence[str | None] = (None,),
+    *,
+    scenario: str = "complex",
+    threads: Sequence[int | None] = (None,),
+    spin: Sequence[bool] = (False,),
+    batch_size: int = 8,
+    repeats: int = 5,
+    busy: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Time ``predict_pairs`` on every pair of ``scenario``'s goals for each setting."""
+    from sandreg.models.runtime import OnnxPredictor, default_threads, shipped_onnx_path
+    from sandreg.scenarios import load_scenario
+
+    sc = load_scenario(scenario)
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    settings: list[dict[str, Any]] = []
+    for w in weights:
+        for t in threads:
+            for s in spin:
+                path = Path(w) if w is not None else shipped_onnx_path()
+                predictor = OnnxPredictor(path, batch_size=batch_size, threads=t, spin=s)
+                predictor.predict_pairs(sc.map, pairs[: batch_size * 2])  # warm up
+                settings.append(
+                    {
+                        "weights": str(path),
+                        "threads": t or default_threads(),
+                        "spin": s,
+                        "predictor": predictor,
+                    }
+                )
+    loads = ("idle", "one core busy") if busy else ("idle",)
+    for load in loads:
+        times: list[list[float]] = [[] for _ in settings]
+        ctx = _Busy() if load != "idle" else None
+        if ctx is not None:
+            ctx.__enter__()
+        try:
+            for rep in range(repeats):
+                for k, st in enumerate(settings):
+                    t0 = time.perf_counter()
+                    st["predictor"].predict_pairs(sc.map, pairs)
+                    times[k].append((time.perf_counter() - t0) / len(pairs) * 1000.0)
+                if progress is not None:
+                    progress(f"{load}: repeat {rep + 1}/{repeats}")
+        finally:
+            if ctx is not None:
+                ctx.__exit__(None, None, None)
+        for k, st in enumerate(settings):
+            st[load] = {
+                "median_ms_per_pair": float(np.median(times[k])),
+                "ms_per_pair": [round(v, 4) for v in times[k]],
+            }
+    rows = []
+    for st in settings:
+        row = {k: v for k, v in st.items() if k != "predictor"}
+        if busy:
+            row["busy_over_idle"] = (
+                row["one core busy"]["median_ms_per_pair"] / row["idle"]["median_ms_per_pair"]
+            )
+        rows.append(row)
+    return {
+        "scenario": scenario,
+        "pairs": len(pairs),
+        "batch_size": batch_size,
+        "repeats": repeats,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "python": platform.python_version(),
+        },
+        "rows": rows,
+    }
+
+
+def format_table(doc: dict[str, Any]) -> str:
+    busy = any("one core busy" in r for r in doc["rows"])
+    head = "| ONNX file | threads | spin | idle ms/pair |"
+    rule = "|---|---|---|---|"
+    if busy:
+        head += " one core busy ms/pair | busy / idle |"
+        rule += "---|---|"
+    lines = [
+        f"{doc['scenario']}: {doc['pairs']} pairs, batches of {doc['batch_size']}, "
+        f"median of {doc['repeats']} repeats",
+        head,
+        rule,
+    ]
+    for r in doc["rows"]:
+        line = (
+            f"| {Path(r['weights']).name} | {r['threads']} | {'yes' if r['spin'] else 'no'} | "
+            f"{r['idle']['median_ms_per_pair']:.2f} |"
+        )
+        if busy:
+            line += (
+                f" {r['one core busy']['median_ms_per_pair']:.2f} | {r['busy_over_idle']:.2f}x |"
+            )
+        lines.append(line)
+    return "\n".join(lines)
