@@ -4,8 +4,8 @@ A checkpoint is an ordinary ``torch.save`` zip archive whose zip comment (the ar
 bytes, which zip readers and ``torch.load`` skip) holds ``sandreg-sha256:<hex>``, the SHA-256
 of every byte before it.  :func:`read_checkpoint` verifies it, so one flipped byte anywhere in
 the file is refused with a one-line :class:`CheckpointError`.  Files written before the seal
-existed still load (with a warning); the shipped weights are checked against a digest kept
-here.
+existed still load (with a warning). The shipped weights are sealed like any checkpoint; a
+failed check on them says to reinstall.
 
 The shipped weights live in ``sandreg/models/weights/`` and load by default.
 """
@@ -30,8 +30,9 @@ from sandreg.models.sreg import SRegConfig, SRegNet
 log = logging.getLogger(__name__)
 
 SHIPPED_WEIGHTS = "sreg-compact.pt"
-# SHA-256 of the shipped (unsealed, pre-checksum) weights file; a re-exported, sealed file
-# verifies itself and does not need this.
+# SHA-256 of the first shipped weights file (unsealed, written before the seal existed): an
+# unsealed file at the shipped path must be that one. The shipped file now is sealed and
+# verifies itself.
 SHIPPED_SHA256 = "c1e17801c43fe167fe5c4dd85d379c3225e5b54a1092b87e6cba9b4a2dc8d3e4"
 
 SEAL_MAGIC = b"sandreg-sha256:"
@@ -132,9 +133,13 @@ def save_checkpoint(path: str | os.PathLike[str], model: SRegNet, **extra: Any) 
         write_checkpoint_file(tmp, checkpoint_doc(model, **extra))
 
 
-def _check_unsealed(p: Path) -> None:
+def _is_shipped(p: Path) -> bool:
     shipped = shipped_weights_path()
-    if shipped.is_file() and p.resolve() == shipped.resolve():
+    return shipped.is_file() and p.resolve() == shipped.resolve()
+
+
+def _check_unsealed(p: Path) -> None:
+    if _is_shipped(p):
         with open(p, "rb") as fh:
             if _sha256_prefix(fh, p.stat().st_size) != SHIPPED_SHA256:
                 raise CheckpointError(
@@ -153,6 +158,12 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         sealed = verify_file(p)
     except OSError as exc:
         raise CheckpointError(f"cannot read weights {p}: {exc.strerror or exc}") from None
+    except CheckpointError:
+        if _is_shipped(p):
+            raise CheckpointError(
+                f"the shipped weights {p} are corrupted (checksum mismatch); reinstall sandreg"
+            ) from None
+        raise
     if not sealed:
         _check_unsealed(p)
     try:

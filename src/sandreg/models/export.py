@@ -13,7 +13,7 @@ SHA-256 of the ``.pt`` file it came from.
 Precisions:
 
 * ``int8`` (shipped): static QDQ quantisation (per-channel int8 weights, uint8
-  activations, percentile calibration on 128 inputs drawn from the map families the model
+  activations, percentile calibration on 256 inputs drawn from the map families the model
   was trained on (:func:`calibration_families`), seed 0), leaving the first convolution,
   the segmentation convolution and the fully connected layers in float.  About 1.6x faster
   than float32 on the CPU; the accuracy is measured in docs/MODEL.md.
@@ -48,7 +48,7 @@ OPSET = 17
 
 
 PRECISIONS = ("int8", "fp32")
-CALIBRATION_INPUTS = 128
+CALIBRATION_INPUTS = 256
 
 
 class InnerResolution(torch.nn.Module):
