@@ -60,7 +60,11 @@ def _process_executor(
 
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
     try:
-        futures = [pool.submit(fn, t) for t in tasks]
+        # Ctrl-C or SIGTERM while the pool forks its workers and takes the tasks is held
+        # until it has: an interrupt inside the executor's own bookkeeping can leave it
+        # unable to shut down
+        with signals_deferred():
+            futures = [pool.submit(fn, t) for t in tasks]
         for f in as_completed(futures):
             yield f.result()
     except BaseException:  # Ctrl-C, SIGTERM, an error, or the caller stopped: stop them now
