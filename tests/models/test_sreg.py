@@ -10,7 +10,7 @@ import torch
 from sandreg.errors import RegistryError
 from sandreg.models import PRESETS, SRegNet, geometric_loss, preset
 from sandreg.models.checkpoint import load_model, save_checkpoint
-from sandreg.models.loss import dice_loss, path_recall_loss
+from sandreg.models.loss import PATH_LOG_FLOOR, dice_loss, path_recall_loss
 from sandreg.models.sreg import SRegConfig, SRegOutput
 
 
@@ -78,7 +78,9 @@ def test_path_recall_term_is_the_uncovered_share_of_the_path() -> None:
         out, target, torch.tensor([0.8]), alphas=(1.0, 2.0, 0.5, 0.3), eps=0.0, path=path
     )
     assert float(four.path) == pytest.approx(recall, rel=1e-6)
-    assert float(four.total) == pytest.approx(float(three.total) + 0.3 * math.log(recall))
+    assert float(four.total) == pytest.approx(
+        float(three.total) + 0.3 * math.log(recall + PATH_LOG_FLOOR)
+    )
     # a region that covers the whole path has nothing left to recall
     sure = SRegOutput(torch.full_like(logits, 30.0), torch.ones_like(logits), torch.tensor([0.5]))
     assert float(path_recall_loss(sure.region, path)) == pytest.approx(0.0, abs=1e-6)

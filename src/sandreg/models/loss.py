@@ -13,6 +13,14 @@ DEFAULT_ALPHAS: tuple[float, ...] = (1.0, 1.0, 0.1)
 """Weights (BCE, Dice, MSE[, path recall]) of the log-losses; chosen by the ablations in
 docs/MODEL.md. A missing fourth weight is 0."""
 
+PATH_LOG_FLOOR = 0.02
+"""Added to the path recall term inside its logarithm: ``log(L_path + 0.02)``.
+
+Without it the term's gradient grows as ``1 / L_path`` while the region covers ever more of
+the path; in a 15-epoch run (docs/MODEL.md) it then took over from epoch 13 (path term 0.003,
+BCE 0.16 -> 0.45: the region painted far wider than its label). With the floor the term stops
+pulling once the path is about 98% covered."""
+
 
 class LossTerms(NamedTuple):
     total: torch.Tensor
@@ -52,7 +60,7 @@ def geometric_loss(
     path: torch.Tensor | None = None,
 ) -> LossTerms:
     """``sum_i alpha_i * log(L_i)`` over BCE (Eq. 6), Dice (Eqs. 7-9), MSE (Eq. 10) and,
-    beyond the paper, path recall (:func:`path_recall_loss`).
+    beyond the paper, path recall (:func:`path_recall_loss`, as ``log(L + PATH_LOG_FLOOR)``).
 
     Args:
         out: the network's output.
@@ -83,5 +91,5 @@ def geometric_loss(
     elif a4:
         raise ValueError("a path recall weight needs the path mask (path=...)")
     if a4:
-        total = total + a4 * torch.log(recall + eps)
+        total = total + a4 * torch.log(recall + PATH_LOG_FLOOR)
     return LossTerms(total, bce, dice, mse, recall)
