@@ -37,6 +37,9 @@ def compile_kernels() -> float:
             shorten_path(occ.occupied, r.path)
     for name in ("oracle", "sff"):  # the exact tour solver: no LKH needed at build time
         get_planner(name, tour_method="exact").plan(occ, goals, rng=rng)
+    from sandreg.geometry.regions import region_path
+
+    region_path(grid, ~grid, goals[0], goals[1])  # the region lengths' A*
     _oracle_kernels(occ, goals)
     return time.perf_counter() - t0
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import itertools
+import math
 import os
 import time
 from collections.abc import Iterable
@@ -69,6 +70,8 @@ class Evaluation:
     cases: list[dict[str, Any]] = field(default_factory=list)
     skipped: list[dict[str, Any]] = field(default_factory=list)
     seconds_per_pair: float = float("nan")
+    seconds_per_pair_lengths: float = 0.0
+    lengths: str = "regression"
     examples: list[tuple[Sample, NDArray[np.float64]]] = field(default_factory=list)
 
     def metrics(self) -> dict[str, Any]:
@@ -126,29 +129,59 @@ class Evaluation:
             "iou": float(np.mean([c["iou"] for c in self.cases])),
             "coverage": float(np.mean(cov)),
             "coverage_share_ge_0.9": float(np.mean(cov >= 0.9)),
+            "lengths": self.lengths,
+            "region_length_share": float(
+                np.mean([bool(c.get("from_region", False)) for c in self.cases])
+            )
+            if self.cases
+            else 0.0,
             "seconds_per_pair": self.seconds_per_pair,
+            "seconds_per_pair_lengths": self.seconds_per_pair_lengths,
             "skipped": self.skipped,
             "units": "lengths in pixels of the original map",
         }
 
 
 def evaluate_samples(
-    predictor: Any, samples: Iterable[Sample], *, batch_size: int = 32, keep_examples: int = 16
+    predictor: Any,
+    samples: Iterable[Sample],
+    *,
+    batch_size: int = 32,
+    keep_examples: int = 16,
+    lengths: str = "region",
 ) -> Evaluation:
-    """Predict every sample and compare with its exact labels."""
-    ev = Evaluation()
-    busy = 0.0
+    """Predict every sample and compare with its exact labels.
+
+    ``lengths``: ``region`` judges the lengths the planner uses by default (a real path kept
+    to the predicted region, :func:`sandreg.models.pairs.region_lengths`), ``regression`` the
+    regression head's (raised to the straight line).  Either way each case also records the
+    regression head's own output (``network``).
+    """
+    from sandreg.models.pairs import LENGTH_SOURCES, region_lengths
+
+    if lengths not in LENGTH_SOURCES:
+        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+    ev = Evaluation(lengths=lengths)
+    busy = geo_s = 0.0
     batch: list[Sample] = []
 
     def flush() -> None:
-        nonlocal busy
+        nonlocal busy, geo_s
         t0 = time.perf_counter()
-        regions, lengths = predictor.predict_images([s.image() for s in batch])
+        regions, lengths_px = predictor.predict_images([s.image() for s in batch])
         busy += time.perf_counter() - t0
-        for s, reg, length in zip(batch, regions, lengths):
+        for s, reg, length in zip(batch, regions, lengths_px):
             hard = reg >= 0.5
             dice, iou = dice_iou(hard, s.region)
             used = float(at_least_straight(np.array([length]), s.start[None], s.goal[None])[0])
+            geo = math.nan
+            if lengths == "region":
+                t1 = time.perf_counter()
+                pair = np.stack([s.start, s.goal])[None]
+                geo = float(region_lengths(s.occupied, reg[None], pair)[0])
+                geo_s += time.perf_counter() - t1
+                if math.isfinite(geo):
+                    used = geo
             ev.cases.append(
                 {
                     "case": s.case,
@@ -160,6 +193,7 @@ def evaluate_samples(
                     "iou": iou,
                     "coverage": path_coverage(hard, s.path),
                     "region_connected": region_connects(s.occupied, hard, s.start, s.goal),
+                    "from_region": math.isfinite(geo),
                     "family": s.family,
                 }
             )
@@ -174,6 +208,7 @@ def evaluate_samples(
     if batch:
         flush()
     ev.seconds_per_pair = busy / max(len(ev.cases), 1)
+    ev.seconds_per_pair_lengths = geo_s / max(len(ev.cases), 1)
     return ev
 
 
@@ -210,6 +245,7 @@ def write_report(
                 "iou",
                 "coverage",
                 "region_connected",
+                "from_region",
                 "family",
             ]
             w = csv.DictWriter(fh, fieldnames=cols)

@@ -83,10 +83,34 @@ def test_evaluate_on_our_split(trained) -> None:
     assert all(float(r["exact"]) >= float(r["euclidean"]) - 1e-6 for r in rows)
     # planners never use a length below the straight line; the network's own output is kept
     assert all(float(r["predicted"]) >= float(r["euclidean"]) - 1e-4 for r in rows)
-    assert all(float(r["predicted"]) >= float(r["network"]) - 1e-4 for r in rows)
     assert 0.0 <= m["below_straight_line"] <= 1.0 and m["median_rel_error_network"] > 0
+    # by default a length is a real path's (kept to the region): never below the exact one
+    assert m["lengths"] == "region" and m["region_length_share"] == 1.0
+    assert all(r["from_region"] == "True" for r in rows)
+    assert all(float(r["predicted"]) >= float(r["exact"]) - 1e-4 for r in rows)
+    assert m["median_rel_error"] < m["median_rel_error_network"]
     for f in ("lengths.png", "regions.png"):
         assert (out / f).stat().st_size > 5000
+    # the regression head's lengths, raised to the straight line
+    reg = trained / "report-regression"
+    r = sandreg(
+        "evaluate",
+        "--weights",
+        str(trained / "run" / "best.pt"),
+        "--data",
+        str(trained / "ds"),
+        "--out",
+        str(reg),
+        "--lengths",
+        "regression",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    m2 = json.loads((reg / "metrics.json").read_text())
+    assert m2["lengths"] == "regression" and m2["region_length_share"] == 0.0
+    rows2 = list(csv.DictReader(open(reg / "predictions.csv")))
+    assert all(float(r["predicted"]) >= float(r["network"]) - 1e-4 for r in rows2)
+    assert [r["network"] for r in rows2] == [r["network"] for r in rows]
+    assert m2["median_rel_error_network"] == pytest.approx(m["median_rel_error_network"])
 
 
 def test_evaluate_on_cemp_folder(trained, cemp_root) -> None:

@@ -1,10 +1,17 @@
-"""Region repair: a region that misses the passage gets a corridor; others are untouched."""
+"""Region repair: a region that misses the passage gets a corridor; others are untouched.
+Region paths: real paths that keep to a region, checked against the exact oracle."""
 
 from __future__ import annotations
 
-import numpy as np
+import itertools
 
-from sandreg.geometry.regions import connect_region, region_joins
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from sandreg.geometry.oracle import shortest_path
+from sandreg.geometry.regions import RegionPaths, connect_region, region_joins, region_path
+from sandreg.geometry.segments import path_free, path_length
 
 
 def _room_with_door() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,3 +49,74 @@ def test_goals_the_map_does_not_join_are_left_alone() -> None:
     prob = np.full(occ.shape, 0.2, np.float32)
     fixed, repaired = connect_region(occ, prob, a, b, radius=3.0)
     assert not repaired and np.array_equal(fixed, prob)
+
+
+def _band(shape: tuple[int, int], path: np.ndarray, width: int) -> np.ndarray:
+    """The pixels within ``width`` of a polyline (sampled every 0.25 px)."""
+    band = np.zeros(shape, bool)
+    for p, q in itertools.pairwise(path):
+        for t in np.linspace(0.0, 1.0, max(2, int(4 * np.hypot(*(q - p))) + 1)):
+            x, y = p + t * (q - p)
+            band[min(int(y), shape[0] - 1), min(int(x), shape[1] - 1)] = True
+    return ndimage.binary_dilation(band, iterations=width)
+
+
+def test_a_region_that_holds_the_shortest_path_gives_its_length() -> None:
+    occ, a, b = _room_with_door()
+    exact, best = shortest_path(occ, a, b)
+    path = region_path(occ, _band(occ.shape, best, 3), a, b)
+    assert path is not None and path_free(occ, path)
+    assert np.array_equal(path[0], a) and np.array_equal(path[-1], b)
+    # a real path: never shorter than the exact one, and pulled taut to within 0.5%
+    assert exact - 1e-9 <= path_length(path) <= 1.005 * exact
+
+
+def test_a_region_through_the_wall_still_gives_a_real_path() -> None:
+    occ, a, b = _room_with_door()
+    exact, _ = shortest_path(occ, a, b)
+    band = np.zeros(occ.shape, bool)
+    band[8:14, 8:54] = True  # the straight band: it misses the door
+    path = region_path(occ, band, a, b)
+    assert path is not None and path_free(occ, path)
+    assert exact - 1e-9 <= path_length(path) <= 1.005 * exact  # it left the band for the door
+
+
+def test_the_path_keeps_to_the_side_the_region_chose() -> None:
+    occ = np.zeros((80, 80), bool)
+    occ[10:70, 30:50] = True  # a block: round the top (rows < 10) is shorter than the bottom
+    a, b = np.array([10.5, 20.5]), np.array([70.5, 20.5])
+    exact, top = shortest_path(occ, a, b)
+    closed_top = occ.copy()
+    closed_top[:10, 30:50] = True
+    bottom_len, bottom = shortest_path(closed_top, a, b)
+    assert bottom_len > 1.2 * exact  # the two sides differ
+    path = region_path(occ, _band(occ.shape, bottom, 3), a, b)
+    assert path is not None and path_free(occ, path)
+    assert path_length(path) == pytest.approx(bottom_len, rel=0.005)
+    assert path[:, 1].max() >= 70  # below the block
+    path = region_path(occ, _band(occ.shape, top, 3), a, b)
+    assert path is not None and path_length(path) == pytest.approx(exact, rel=0.005)
+
+
+def test_no_region_path_where_the_map_does_not_join_the_goals() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[:, 20] = True
+    every = np.ones(occ.shape, bool)
+    assert region_path(occ, every, np.array([5.5, 5.5]), np.array([35.5, 5.5])) is None
+    assert region_path(occ, every, np.array([20.5, 5.5]), np.array([35.5, 5.5])) is None
+    with pytest.raises(ValueError, match="penalty"):
+        RegionPaths(occ, penalty=0.5)
+    with pytest.raises(ValueError, match="shape"):
+        RegionPaths(occ).path(np.ones((10, 10), bool), np.array([5.5, 5.5]), np.array([8.5, 5.5]))
+
+
+def test_one_search_object_answers_many_regions_alike() -> None:
+    occ, a, b = _room_with_door()
+    _, best = shortest_path(occ, a, b)
+    regions = [_band(occ.shape, best, w) for w in (1, 3, 6)] + [np.zeros(occ.shape, bool)]
+    search = RegionPaths(occ)
+    for _ in range(2):  # its buffers are reset after each search
+        for region in regions:
+            got = search.path(region, a, b)
+            assert got is not None
+            assert np.array_equal(got, region_path(occ, region, a, b))

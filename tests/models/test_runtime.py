@@ -33,11 +33,11 @@ def torch_predictor():
     from sandreg.models import load_model
     from sandreg.models.inference import Predictor
 
-    return Predictor(load_model(), precision="fp32", batch_size=8)
+    return Predictor(load_model(), precision="fp32", batch_size=8, lengths="regression")
 
 
 def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
-    onnx = OnnxPredictor()
+    onnx = OnnxPredictor(lengths="regression")  # the network's own outputs, int8 vs fp32
     pt = shipped_onnx_path().parent / "sreg-compact.pt"
     meta = onnx.session.get_modelmeta().custom_metadata_map
     assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
@@ -55,17 +55,26 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> No
     assert isinstance(onnx, PairPredictor) and isinstance(torch_predictor, PairPredictor)
 
 
-def test_predictions_come_back_in_the_map_frame(torch_predictor) -> None:
+def test_predictions_come_back_in_the_map_frame() -> None:
     """A 600x400 map: regions on its grid, lengths in its pixels (the network sees 256 px)."""
+    from sandreg.geometry.oracle import shortest_path
+
     sc = load_scenario("simple")
     big = OccupancyMap(np.kron(sc.map.occupied, np.ones((2, 3), bool)))  # 2x rows, 3x columns
     pairs = np.array([[[20.5, 20.5], [700.5, 420.5]]])
-    pred = OnnxPredictor().predict_pairs(big, pairs)
-    assert pred.regions[0].shape == big.shape
-    assert pred.lengths.shape == (1,)
+    exact, _ = shortest_path(big.occupied, pairs[0, 0], pairs[0, 1])
     straight = float(np.hypot(*(pairs[0, 1] - pairs[0, 0])))
-    assert 0.8 * straight < pred.lengths[0] < 2.0 * straight
-    assert set(pred.timings) == {"render", "inference"}
+    for lengths in ("region", "regression"):
+        pred = OnnxPredictor(lengths=lengths).predict_pairs(big, pairs)
+        assert pred.regions[0].shape == big.shape
+        assert pred.lengths.shape == (1,)
+        assert 0.8 * straight < pred.lengths[0] < 2.0 * straight
+    # the region length is a real path's in the network frame, brought back to map pixels
+    assert set(pred.timings) == {"render", "inference"} and pred.from_region is None
+    pred = OnnxPredictor().predict_pairs(big, pairs)
+    assert set(pred.timings) == {"render", "inference", "lengths"}
+    assert pred.from_region is not None and pred.from_region.tolist() == [True]
+    assert pred.lengths[0] == pytest.approx(exact, rel=0.03)
 
 
 def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
@@ -110,3 +119,25 @@ def test_planning_never_imports_torch(tmp_path) -> None:
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "sreg" in (tmp_path / "o.json").read_text()
+
+
+def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
+    """Every pair of `complex`: the default lengths (a real path kept to the predicted region)
+    against the exact oracle, and against the regression head's."""
+    from sandreg.geometry.oracle import shortest_paths
+
+    sc = load_scenario("complex")
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
+    region = OnnxPredictor().predict_pairs(sc.map, pairs)
+    regression = OnnxPredictor(lengths="regression").predict_pairs(sc.map, pairs)
+    assert region.from_region is not None and region.from_region.all()
+    rel = (region.lengths - exact) / exact
+    assert rel.min() >= -1e-9  # a real path is never shorter than the shortest
+    assert np.median(rel) < 0.005 and rel.max() < 0.05
+    rel_regression = np.abs(regression.lengths - exact) / exact
+    assert np.median(rel_regression) > 4 * np.median(rel)
+    # the regions (and so the planner's sampling) do not depend on where lengths come from
+    for k in (0, 17, 65):
+        assert np.array_equal(region.regions[k], regression.regions[k])

@@ -43,6 +43,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="torch (default; the shipped .pt) or onnx (the shipped int8 .onnx, as planning runs)",
     )
     p.add_argument("--batch-size", type=int_range(1, 65_536), default=32)
+    p.add_argument(
+        "--lengths",
+        choices=("region", "regression"),
+        default="region",
+        help="region (default; what the planner uses: a real path kept to the predicted "
+        "region) or regression (the network's regression head)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         idx = idx[: args.max] if args.max else idx
         samples = (ds[i] for i in idx)
         source = {"data": str(args.data), "split": args.split, "data_checksum": ds.checksum}
-    ev = evaluate_samples(predictor, samples, batch_size=args.batch_size)
+    ev = evaluate_samples(predictor, samples, batch_size=args.batch_size, lengths=args.lengths)
     ev.skipped = skipped
     info = {
         "weights": str(weights),
@@ -107,9 +114,16 @@ def run(args: argparse.Namespace) -> int:
     }
     m = write_report(ev, args.out, info=info)
     print(f"cases             {m['n']} (skipped {len(skipped)})")
+    origin = (
+        f"region path for {m['region_length_share']:.1%} of pairs, else regression"
+        if args.lengths == "region"
+        else "regression head"
+    )
+    print(f"lengths           {origin}")
     print(
         f"median rel error  {m['median_rel_error']:.2%}   (straight line "
-        f"{m['median_rel_error_euclidean']:.2%})"
+        f"{m['median_rel_error_euclidean']:.2%}; regression head "
+        f"{m['median_rel_error_network']:.2%})"
     )
     print(
         f"MAE / MSE         {m['mae']:.2f} px / {m['mse']:.1f} px^2   (straight line "
@@ -134,6 +148,14 @@ def run(args: argparse.Namespace) -> int:
         f"coverage          {m['coverage']:.1%} of the exact path inside the region "
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"
     )
-    print(f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({precision})")
+    lengths_ms = (
+        f" + {m['seconds_per_pair_lengths'] * 1e3:.1f} ms region lengths"
+        if args.lengths == "region"
+        else ""
+    )
+    print(
+        f"time              {m['seconds_per_pair'] * 1e3:.1f} ms per pair ({precision})"
+        + lengths_ms
+    )
     print(f"wrote {args.out}/metrics.json, predictions.csv, lengths.png, regions.png")
     return 0

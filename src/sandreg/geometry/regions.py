@@ -102,3 +102,93 @@ def connect_region(
     out = p.copy()
     out[band] = np.maximum(out[band], floor)
     return out, True
+
+
+REGION_PENALTY = 4.0
+"""Cost factor of a step outside the region in :func:`region_path` (chosen in
+docs/MODEL.md: 3, 8 and 30 gave the same lengths to 0.1% on 420 test pairs)."""
+
+
+class RegionPaths:
+    """:func:`region_path` for many regions on one map, reusing the search's buffers.
+
+    Args:
+        occupied: ``(H, W)`` bool grid.
+        penalty: cost factor of a step outside the region (>= 1).
+    """
+
+    def __init__(self, occupied: NDArray[np.bool_], *, penalty: float = REGION_PENALTY) -> None:
+        if not penalty >= 1.0:
+            raise ValueError(f"penalty must be >= 1, got {penalty}")
+        self.occupied = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
+        self.free = ~self.occupied
+        self.penalty = float(penalty)
+        n = self.occupied.size
+        self._g = np.full(n, np.inf)
+        self._closed = np.zeros(n, dtype=bool)
+
+    def path(
+        self,
+        inside: NDArray[np.bool_],
+        start: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        *,
+        shorten: bool = True,
+    ) -> NDArray[np.float64] | None:
+        """See :func:`region_path`."""
+        from sandreg.geometry._gridjit import masked_astar
+        from sandreg.geometry.paths import _free_cell, shorten_path
+
+        occ = self.occupied
+        if np.shape(inside) != occ.shape:
+            raise ValueError(f"region shape {np.shape(inside)} differs from the map's {occ.shape}")
+        w = occ.shape[1]
+        s, g = np.asarray(start, np.float64), np.asarray(goal, np.float64)
+        cells = []
+        for p in (s, g):
+            c, r = _free_cell(occ, p)
+            if r < 0:
+                return None
+            cells.append(r * w + c)
+        chain = masked_astar(
+            self.free,
+            np.ascontiguousarray(inside, dtype=bool),
+            self.penalty,
+            cells[0],
+            cells[1],
+            1.0 + 1e-6,  # breaks ties towards the goal (equal-cost pixels abound on a grid)
+            self._g,
+            self._closed,
+        )
+        if not len(chain):
+            return None
+        centres = np.stack([chain % w + 0.5, chain // w + 0.5], axis=1)
+        if len(centres) > 2:  # only the centres where the move direction changes
+            step = np.diff(centres, axis=0)
+            turn = np.any(step[1:] != step[:-1], axis=1)
+            centres = np.vstack([centres[:1], centres[1:-1][turn], centres[-1:]])
+        path = np.vstack([s, centres, g])
+        return shorten_path(occ, path) if shorten else path
+
+
+def region_path(
+    occupied: NDArray[np.bool_],
+    inside: NDArray[np.bool_],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    *,
+    penalty: float = REGION_PENALTY,
+    shorten: bool = True,
+) -> NDArray[np.float64] | None:
+    """A collision-free path from ``start`` to ``goal`` that keeps to ``inside`` where it can,
+    or None when the map does not join them (or an end point is not free).
+
+    A* over the centres of free pixels (8 neighbours, no corner cutting), a step outside
+    ``inside`` costing ``penalty`` times its length: the path keeps to the region, and leaves
+    it only where the region misses a passage (so it exists whenever the map joins the
+    goals).  Then :func:`sandreg.geometry.paths.shorten_path` pulls it taut against the map's
+    obstacles (not the region's edge).  Its length is therefore the length of a real path: at
+    least the shortest path's, and equal to it up to the shortening's tolerance when the
+    region holds the shortest path.  Many regions on one map: :class:`RegionPaths`.
+    """
+    return RegionPaths(occupied, penalty=penalty).path(inside, start, goal, shorten=shorten)

@@ -19,14 +19,22 @@ class Predictor(NetworkPairPredictor):
         device: ``cpu`` or ``cuda``.
         precision: ``auto`` (bf16 where the hardware has it), ``bf16`` or ``fp32``.
         batch_size: pairs per forward pass.
+        lengths: ``region`` (default) or ``regression``
+            (:class:`~sandreg.models.pairs.NetworkPairPredictor`).
     """
 
     name = "torch"
 
     def __init__(
-        self, model: SRegNet, *, device: str = "cpu", precision: str = "auto", batch_size: int = 32
+        self,
+        model: SRegNet,
+        *,
+        device: str = "cpu",
+        precision: str = "auto",
+        batch_size: int = 32,
+        lengths: str = "region",
     ) -> None:
-        super().__init__(model.config.input_size, batch_size)
+        super().__init__(model.config.input_size, batch_size, lengths)
         self.model = model.to(device).eval()
         self.model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.device = device

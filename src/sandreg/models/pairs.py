@@ -7,6 +7,13 @@ the inputs, the network frame and the bookkeeping live here once.
 Inputs are drawn as in training (:func:`sandreg.data.sample.render_input`) but incrementally:
 the map is drawn once, and each pair only paints its two goal discs into a copy, inside a
 small window (byte-identical to ``render_input``; tested).
+
+**Lengths.** By default (``lengths="region"``) a pair's length is not the regression head's
+output but the length of a real path that keeps to the pair's predicted region
+(:func:`region_lengths`): the network decides *which way* round the obstacles the path goes,
+exact geometry measures it.  A region that holds the shortest path gives its length to the
+shortening's tolerance (measured in docs/MODEL.md), and the length is never below the true
+one: it is a real path's.  ``lengths="regression"`` gives the paper's regression head.
 """
 
 from __future__ import annotations
@@ -38,6 +45,72 @@ def at_least_straight(
     return np.maximum(np.asarray(lengths, dtype=np.float64), straight)
 
 
+LENGTH_SOURCES = ("region", "regression")
+"""Where a :class:`NetworkPairPredictor`'s lengths come from (see the module docstring)."""
+
+REGION_THRESHOLD = 0.5
+"""Region probability from which a pixel belongs to the region a length's path keeps to."""
+
+
+def _disc_window(
+    shape: tuple[int, int], centre: NDArray[np.float64], radius: float
+) -> tuple[slice, slice, NDArray[np.bool_]]:
+    """A disc's window and mask: pixel centres within ``radius`` (as ``disc_mask``)."""
+    h, w = shape
+    cx, cy = float(centre[0]), float(centre[1])
+    r = radius
+    r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))
+    c0, c1 = max(0, math.floor(cx - r - 1)), min(w, math.ceil(cx + r + 1))
+    if r0 >= r1 or c0 >= c1:
+        return slice(0, 0), slice(0, 0), np.zeros((0, 0), bool)
+    ys, xs = np.mgrid[r0:r1, c0:c1]
+    return slice(r0, r1), slice(c0, c1), np.hypot(xs + 0.5 - cx, ys + 0.5 - cy) <= r
+
+
+def region_lengths(
+    occupied: NDArray[np.bool_],
+    probs: NDArray[np.floating],
+    pts: NDArray[np.float64],
+    *,
+    threshold: float = REGION_THRESHOLD,
+    radius: float = GOAL_RADIUS_PX,
+) -> NDArray[np.float64]:
+    """For each pair, the length of a real path that keeps to its region; NaN where the map
+    does not join the pair.
+
+    Args:
+        occupied: ``(S, S)`` the map the regions were predicted on.
+        probs: ``(K, R, R)`` region probabilities, ``R`` dividing ``S`` (enlarged by
+            nearest neighbour).
+        pts: ``(K, 2, 2)`` the pairs, in ``occupied``'s pixels.
+        threshold: region probability from which a pixel is in the region.
+        radius: the goal discs added to each region.
+
+    The path is :func:`sandreg.geometry.regions.region_path`'s: A* that keeps to the region
+    plus the two goal discs (leaving it only where it misses a passage), pulled taut
+    against the map's obstacles.
+    """
+    from sandreg.geometry.regions import RegionPaths
+    from sandreg.geometry.segments import path_length
+
+    occ = np.asarray(occupied, dtype=bool)
+    search = RegionPaths(occ)
+    out = np.full(len(pts), np.nan)
+    for k, (a, b) in enumerate(np.asarray(pts, dtype=np.float64)):
+        p = np.asarray(probs[k])
+        f = occ.shape[0] // p.shape[-1]
+        mask = p >= threshold
+        if f > 1:
+            mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
+        for centre in (a, b):
+            rs, cs, disc = _disc_window(occ.shape, centre, radius)
+            mask[rs, cs] |= disc
+        path = search.path(mask, a, b)
+        if path is not None:
+            out[k] = path_length(path)
+    return out
+
+
 _START_RGB = (255, 0, 0)
 _GOAL_RGB = (0, 0, 255)
 
@@ -51,23 +124,15 @@ class PairRenderer:
     """
 
     def __init__(self, occupied: NDArray[np.bool_], radius: float = GOAL_RADIUS_PX) -> None:
-        grey = np.where(np.asarray(occupied, dtype=bool), 0, 255).astype(np.uint8)
+        self.occupied = np.asarray(occupied, dtype=bool)
+        grey = np.where(self.occupied, 0, 255).astype(np.uint8)
         self.base = np.stack([grey, grey, grey])
         self.radius = float(radius)
         self.shape = grey.shape
 
     def _disc(self, centre: NDArray[np.float64]) -> tuple[slice, slice, NDArray[np.bool_]]:
         """The disc's window and its mask (pixel centres within ``radius``, as disc_mask)."""
-        h, w = self.shape
-        cx, cy = float(centre[0]), float(centre[1])
-        r = self.radius
-        r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))
-        c0, c1 = max(0, math.floor(cx - r - 1)), min(w, math.ceil(cx + r + 1))
-        if r0 >= r1 or c0 >= c1:
-            return slice(0, 0), slice(0, 0), np.zeros((0, 0), bool)
-        ys, xs = np.mgrid[r0:r1, c0:c1]
-        mask = np.hypot(xs + 0.5 - cx, ys + 0.5 - cy) <= r
-        return slice(r0, r1), slice(c0, c1), mask
+        return _disc_window(self.shape, centre, self.radius)
 
     def render_into(
         self, out: NDArray[np.uint8], start: NDArray[np.float64], goal: NDArray[np.float64]
@@ -113,15 +178,19 @@ class NetworkPairPredictor:
     Args:
         input_size: ``S``, the network's side.
         batch_size: pairs per forward pass (bounds memory).
+        lengths: ``region`` (default) or ``regression`` (see the module docstring).
     """
 
     name = "network"
 
-    def __init__(self, input_size: int, batch_size: int = 16) -> None:
+    def __init__(self, input_size: int, batch_size: int = 16, lengths: str = "region") -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if lengths not in LENGTH_SOURCES:
+            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
         self.input_size = int(input_size)
         self.batch_size = int(batch_size)
+        self.lengths = lengths
 
     def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         raise NotImplementedError
@@ -151,7 +220,10 @@ class NetworkPairPredictor:
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs.
 
-        A length is never below its pair's straight-line distance (:func:`at_least_straight`).
+        With ``lengths="region"`` a length is that of a real path in the network frame's map
+        that keeps to the pair's region (:func:`region_lengths`); a pair the network frame's
+        map does not join keeps the regression head's.  A length is never below its pair's
+        straight-line distance (:func:`at_least_straight`).
         """
         pts = np.asarray(pairs, dtype=np.float64)
         if pts.ndim != 3 or pts.shape[1:] != (2, 2):
@@ -165,7 +237,8 @@ class NetworkPairPredictor:
         lengths = np.empty(k, dtype=np.float64)
         regions: NDArray[np.uint8] | None = None
         buf = np.empty((min(self.batch_size, max(k, 1)), 3, size, size), dtype=np.uint8)
-        render_s, infer_s = time.perf_counter() - t0, 0.0
+        render_s, infer_s, lengths_s = time.perf_counter() - t0, 0.0, 0.0
+        from_region = np.zeros(k, dtype=bool)
         for i, j in self._batches(k):
             t1 = time.perf_counter()
             for b in range(j - i):
@@ -178,14 +251,24 @@ class NetworkPairPredictor:
             regions[i:j] = np.rint(np.clip(probs, 0.0, 1.0) * 255.0)
             lengths[i:j] = np.asarray(norm, dtype=np.float64) * size * math.sqrt(2.0)
             t3 = time.perf_counter()
+            if self.lengths == "region":
+                geo = region_lengths(renderer.occupied, probs, net_pts[i:j])
+                found = np.isfinite(geo)
+                lengths[i:j][found] = geo[found]
+                from_region[i:j] = found
             render_s += t2 - t1
             infer_s += t3 - t2
+            lengths_s += time.perf_counter() - t3
         if regions is None:
             regions = np.empty((0, size, size), dtype=np.uint8)
         region_frame = NetworkFrame.fit(occupancy.shape, regions.shape[-1])
         lengths = at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1])
+        timings = {"render": render_s, "inference": infer_s}
+        if self.lengths == "region":
+            timings["lengths"] = lengths_s
         return PairPrediction(
             lengths=frame.lengths_to_map(lengths),
             regions=NetRegions(region_frame, regions),
-            timings={"render": render_s, "inference": infer_s},
+            timings=timings,
+            from_region=from_region if self.lengths == "region" else None,
         )

@@ -53,6 +53,8 @@ class OnnxPredictor(NetworkPairPredictor):
         threads: intra-op threads (default: the cores this process may use).
         spin: let idle worker threads spin (faster on an idle machine, 2x slower when
             another process holds a core; default off).
+        lengths: ``region`` (default) or ``regression``
+            (:class:`~sandreg.models.pairs.NetworkPairPredictor`).
     """
 
     name = "onnx"
@@ -64,6 +66,7 @@ class OnnxPredictor(NetworkPairPredictor):
         batch_size: int = 8,
         threads: int | None = None,
         spin: bool = False,
+        lengths: str = "region",
     ) -> None:
         import onnxruntime as ort
 
@@ -89,7 +92,7 @@ class OnnxPredictor(NetworkPairPredictor):
         if meta.get("model_name") != "sreg":
             raise WeightsError(f"{p} is not a sandreg S&Reg model (no sreg metadata)")
         self.config: dict[str, Any] = json.loads(meta.get("config", "{}"))
-        super().__init__(int(self.config.get("input_size", 256)), batch_size)
+        super().__init__(int(self.config.get("input_size", 256)), batch_size, lengths)
         self.path = p
         self.threads = opts.intra_op_num_threads
 
@@ -138,11 +141,17 @@ def load_predictor(
     runtime: str = "auto",
     batch_size: int | None = None,
     threads: int | None = None,
+    lengths: str = "region",
 ) -> NetworkPairPredictor:
-    """The S&Reg network as a pair predictor (shipped weights when ``weights`` is None)."""
+    """The S&Reg network as a pair predictor (shipped weights when ``weights`` is None);
+    ``lengths``: ``region`` or ``regression`` (:mod:`sandreg.models.pairs`)."""
+    from sandreg.models.pairs import LENGTH_SOURCES
+
+    if lengths not in LENGTH_SOURCES:
+        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
     chosen = resolve_runtime(runtime, device, weights)
     if chosen == "onnx":
-        return OnnxPredictor(weights, batch_size=batch_size or 8, threads=threads)
+        return OnnxPredictor(weights, batch_size=batch_size or 8, threads=threads, lengths=lengths)
     check_device(device)
     import torch
 
@@ -151,7 +160,12 @@ def load_predictor(
 
     if threads:
         torch.set_num_threads(int(threads))
-    return Predictor(load_model(weights, device=device), device=device, batch_size=batch_size or 16)
+    return Predictor(
+        load_model(weights, device=device),
+        device=device,
+        batch_size=batch_size or 16,
+        lengths=lengths,
+    )
 
 
 def check_device(device: str) -> None:

@@ -35,12 +35,15 @@ class PairPrediction:
     Attributes:
         lengths: ``(K,)`` predicted shortest-path lengths in map pixels.
         regions: the ``K`` promising regions on the map's grid (see :class:`RegionStack`).
-        timings: seconds spent, by stage (``render``, ``inference``).
+        timings: seconds spent, by stage (``render``, ``inference``, ``lengths``).
+        from_region: ``(K,)`` True where a length is a real path's that keeps to the region
+            (not a regression's); None when the predictor does not say.
     """
 
     lengths: NDArray[np.float64]
     regions: RegionStack
     timings: dict[str, float] = field(default_factory=dict)
+    from_region: NDArray[np.bool_] | None = None
 
 
 @runtime_checkable

@@ -4,7 +4,9 @@ regions guide the legs.
 1. **Predict.**  For every one of the M(M-1)/2 goal pairs, the network (any
    :class:`~sandreg.planners.predictor.PairPredictor`) predicts the shortest-path length and
    the promising region, on maps of any size (the predictor works through the network frame;
-   planning stays at full resolution).
+   planning stays at full resolution).  By default (``lengths="region"``) a pair's length is
+   that of a real path kept to its predicted region (:mod:`sandreg.models.pairs`);
+   ``lengths="regression"`` is the paper's regression head.
 2. **Tour.**  The symmetric matrix of predicted lengths (each raised to at least the
    straight-line distance, a bound every path obeys) is solved as a TSP (LKH by default).
 3. **Legs.**  Each leg of the tour is an RRT that stops at its first feasible path
@@ -25,7 +27,8 @@ regions guide the legs.
    a length far too short) is thus measured once and then avoided.
 
 Timings: ``load`` (the network, only when this call loaded it; not part of ``total``),
-``render``, ``inference``, ``tour``, ``paths``, ``refine`` and ``total``.
+``render``, ``inference``, ``lengths`` (region lengths, when the predictor measures them),
+``tour``, ``paths``, ``refine``, ``connect`` and ``total``.
 """
 
 from __future__ import annotations
@@ -76,7 +79,9 @@ class SRegPlanner:
         runtime: ``auto``, ``onnx`` or ``torch`` (see :mod:`sandreg.models.runtime`).
         batch_size: pairs per forward pass (default: the runtime's).
         threads: inference threads (default: the cores this process may use).
-        predictor: a ready pair predictor; overrides the five options above (reuse one
+        lengths: ``region`` (default) or ``regression``: where the shipped network's lengths
+            come from (:mod:`sandreg.models.pairs`).
+        predictor: a ready pair predictor; overrides the six options above (reuse one
             loaded model across plans, or plug in another network).
         k: Eq. 12's share of goal-biased samples (0.1 in the paper).
         max_samples: samples per leg (2000 in the paper).
@@ -103,6 +108,7 @@ class SRegPlanner:
         runtime: str = "auto",
         batch_size: int | None = None,
         threads: int | None = None,
+        lengths: str = "region",
         predictor: PairPredictor | None = None,
         k: float = 0.1,
         max_samples: int = 2000,
@@ -116,8 +122,11 @@ class SRegPlanner:
         connect_regions: bool = True,
         tour_method: str = "lkh",
     ) -> None:
+        from sandreg.models.pairs import LENGTH_SOURCES
         from sandreg.models.runtime import resolve_runtime
 
+        if lengths not in LENGTH_SOURCES:
+            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
         if not 0 <= k <= 1:
             raise ValueError(f"k must be in [0, 1], got {k}")
         if not 0 < threshold < 1:
@@ -143,7 +152,7 @@ class SRegPlanner:
         self.widen_px = widen_px
         self.tour_method = tour_method
         self.weights, self.device, self.runtime = weights, device, runtime
-        self.batch_size, self.threads = batch_size, threads
+        self.batch_size, self.threads, self.lengths = batch_size, threads, lengths
         if predictor is None:
             resolve_runtime(runtime, device, weights)  # a bad choice fails now, not later
         elif not isinstance(predictor, PairPredictor):
@@ -170,6 +179,7 @@ class SRegPlanner:
                 runtime=self.runtime,
                 batch_size=self.batch_size,
                 threads=self.threads,
+                lengths=self.lengths,
             )
             return time.perf_counter() - t0
 
@@ -265,6 +275,7 @@ class SRegPlanner:
         timings = {
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
+            **({"lengths": pred.timings["lengths"]} if "lengths" in pred.timings else {}),
             "tour": tour_s + repair_s,
             "paths": t_end - t_paths - refine_s - repair_s - connect_s,
             "refine": refine_s,

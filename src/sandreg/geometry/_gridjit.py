@@ -1,0 +1,156 @@
+"""Numba kernel of :func:`sandreg.geometry.regions.region_path`: A* over free pixel centres
+(8 neighbours, no corner cutting) with a cost factor for pixels outside a preferred mask."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@njit(cache=True)
+def _push(keys: np.ndarray, vals: np.ndarray, n: int, key: float, val: int) -> int:
+    """Push onto the binary min-heap ``keys[:n]``/``vals[:n]`` (room for one more: caller)."""
+    i = n
+    keys[i] = key
+    vals[i] = val
+    while i > 0:
+        p = (i - 1) >> 1
+        if keys[p] <= keys[i]:
+            break
+        keys[p], keys[i] = keys[i], keys[p]
+        vals[p], vals[i] = vals[i], vals[p]
+        i = p
+    return n + 1
+
+
+@njit(cache=True)
+def _pop(keys: np.ndarray, vals: np.ndarray, n: int) -> int:
+    """Remove the heap's top (read it from ``vals[0]`` before); returns the new size."""
+    n -= 1
+    keys[0] = keys[n]
+    vals[0] = vals[n]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= n:
+            break
+        b = a + 1
+        c = b if b < n and keys[b] < keys[a] else a
+        if keys[i] <= keys[c]:
+            break
+        keys[c], keys[i] = keys[i], keys[c]
+        vals[c], vals[i] = vals[i], vals[c]
+        i = c
+    return n
+
+
+@njit(cache=True)
+def masked_astar(
+    free: np.ndarray,
+    inside: np.ndarray,
+    penalty: float,
+    start: int,
+    goal: int,
+    greed: float,
+    g: np.ndarray,
+    closed: np.ndarray,
+) -> np.ndarray:
+    """Flat pixel indices of a cheapest 8-connected path ``start`` -> ``goal`` over ``free``
+    pixels, or an empty array when there is none.
+
+    A move costs its length (1 or sqrt 2) times the mean of its two pixels' factors: 1 inside
+    ``inside``, ``penalty`` (>= 1) outside.  A diagonal move needs both pixels beside it free.
+    The heuristic is ``greed`` times the octile distance: with ``greed`` 1 it is admissible
+    (no factor is below 1) and the path is a cheapest one; above 1 the search expands fewer
+    pixels for a path at most ``greed`` times as costly.
+
+    ``g`` (``H * W`` float64, all inf) and ``closed`` (``H * W`` bool, all False) are scratch
+    buffers, reused across calls on one map: the pixels a search touched are reset on return,
+    so a call costs what it explores, not the map's size.
+    """
+    h, w = free.shape
+    parent = np.empty(h * w, dtype=np.int64)  # read only where g was set: left unfilled
+    touched = np.empty(1024, dtype=np.int64)
+    n_touched = 0
+    cap = 1024
+    keys = np.empty(cap, dtype=np.float64)
+    vals = np.empty(cap, dtype=np.int64)
+    gr, gc = goal // w, goal % w
+    g[start] = 0.0
+    touched[0] = start
+    n_touched = 1
+    size = _push(keys, vals, 0, 0.0, start)
+    found = False
+    while size > 0:
+        u = vals[0]
+        size = _pop(keys, vals, size)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == goal:
+            found = True
+            break
+        ur, uc = u // w, u % w
+        fu = 1.0 if inside[ur, uc] else penalty
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                vr, vc = ur + dr, uc + dc
+                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
+                    continue
+                if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
+                    continue
+                v = vr * w + vc
+                if closed[v]:
+                    continue
+                fv = 1.0 if inside[vr, vc] else penalty
+                step = _SQRT2 if dr != 0 and dc != 0 else 1.0
+                ng = g[u] + step * 0.5 * (fu + fv)
+                if ng < g[v]:
+                    if g[v] == np.inf:
+                        if n_touched == touched.shape[0]:
+                            t2 = np.empty(2 * n_touched, dtype=np.int64)
+                            t2[:n_touched] = touched[:n_touched]
+                            touched = t2
+                        touched[n_touched] = v
+                        n_touched += 1
+                    g[v] = ng
+                    parent[v] = u
+                    ddr, ddc = abs(vr - gr), abs(vc - gc)
+                    lo, hi = min(ddr, ddc), max(ddr, ddc)
+                    if size == cap:
+                        cap *= 2
+                        k2 = np.empty(cap, dtype=np.float64)
+                        v2 = np.empty(cap, dtype=np.int64)
+                        k2[:size] = keys[:size]
+                        v2[:size] = vals[:size]
+                        keys, vals = k2, v2
+                    size = _push(keys, vals, size, ng + greed * ((hi - lo) + _SQRT2 * lo), v)
+    out = np.empty(0, dtype=np.int64)
+    if found:
+        out = _chain(parent, start, goal)
+    for k in range(n_touched):
+        g[touched[k]] = np.inf
+        closed[touched[k]] = False
+    return out
+
+
+@njit(cache=True)
+def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
+    """The pixels from ``start`` to ``goal`` along ``parent`` links."""
+    count = 1
+    node = goal
+    while node != start:
+        node = parent[node]
+        count += 1
+    out = np.empty(count, dtype=np.int64)
+    node = goal
+    for k in range(count - 1, -1, -1):
+        out[k] = node
+        node = parent[node]
+    return out
