@@ -167,6 +167,7 @@ def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
     )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "busy / idle" in r.stdout and "sreg-compact.onnx" in r.stdout
+    assert "region lengths ms/pair" in r.stdout
     doc = json.loads(out.read_text())
     assert doc["pairs"] == 10 and doc["batch_size"] == 8
     assert {(row["threads"], row["spin"]) for row in doc["rows"]} == {
@@ -179,6 +180,7 @@ def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
         for load in ("idle", "one core busy"):
             assert len(row[load]["ms_per_pair"]) == 2
             assert row[load]["median_ms_per_pair"] > 0
+            assert row[load]["region_lengths_median_ms_per_pair"] > 0
         assert row["busy_over_idle"] == pytest.approx(
             row["one core busy"]["median_ms_per_pair"] / row["idle"]["median_ms_per_pair"]
         )

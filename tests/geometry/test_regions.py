@@ -120,3 +120,24 @@ def test_one_search_object_answers_many_regions_alike() -> None:
             got = search.path(region, a, b)
             assert got is not None
             assert np.array_equal(got, region_path(occ, region, a, b))
+
+
+def test_the_exact_heuristic_finds_an_equally_cheap_path() -> None:
+    occ = np.zeros((80, 80), bool)
+    occ[10:70, 30:50] = True
+    occ[40:44, 30:50] = False  # a corridor through the block
+    a, b = np.array([10.5, 20.5]), np.array([70.5, 60.5])
+    search = RegionPaths(occ)
+    _, best = shortest_path(occ, a, b)
+    for region in (_band(occ.shape, best, 2), np.ones(occ.shape, bool)):
+        plain = search.path(region, a, b, shorten=False)
+        guided = search.path(region, a, b, shorten=False, exact_heuristic=True)
+        assert plain is not None and guided is not None
+        # every step inside the region: the grid cost is the grid path's length
+        assert path_length(guided) == pytest.approx(path_length(plain), abs=1e-9)
+        assert path_length(search.path(region, a, b, exact_heuristic=True)) == pytest.approx(
+            path_length(search.path(region, a, b)), rel=1e-3
+        )
+    closed = occ.copy()
+    closed[:, 55] = True  # b is cut off: the distance map prunes everything
+    assert RegionPaths(closed).path(np.ones(occ.shape, bool), a, b, exact_heuristic=True) is None

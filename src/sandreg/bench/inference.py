@@ -3,7 +3,9 @@
 Every pair of a scenario's goals goes through ``predict_pairs`` (drawing the inputs, the
 forward pass in batches, the regions kept as the planner keeps them), for each ONNX file,
 thread count and spin setting asked for; the figure is the median over repeats of the whole
-call's time divided by the pairs. Each setting runs on an idle machine and, with ``busy``,
+call's time divided by the pairs, less the region lengths' share (the paths measured in the
+predicted regions, :func:`sandreg.models.pairs.region_lengths`), which is reported beside it
+(idle machine). Each setting runs on an idle machine and, with ``busy``,
 again while a second process spins on one core (another job holding a core: the case where
 a thread policy can collapse). The settings alternate within each repeat, so they share
 whatever else the machine does, and ratios between them are side by side.
@@ -82,6 +84,7 @@ def bench_inference(
     loads = ("idle", "one core busy") if busy else ("idle",)
     for load in loads:
         times: list[list[float]] = [[] for _ in settings]
+        geo: list[list[float]] = [[] for _ in settings]
         ctx = _Busy() if load != "idle" else None
         if ctx is not None:
             ctx.__enter__()
@@ -89,8 +92,11 @@ def bench_inference(
             for rep in range(repeats):
                 for k, st in enumerate(settings):
                     t0 = time.perf_counter()
-                    st["predictor"].predict_pairs(sc.map, pairs)
-                    times[k].append((time.perf_counter() - t0) / len(pairs) * 1000.0)
+                    pred = st["predictor"].predict_pairs(sc.map, pairs)
+                    spent = time.perf_counter() - t0
+                    lengths_s = pred.timings.get("lengths", 0.0)
+                    times[k].append((spent - lengths_s) / len(pairs) * 1000.0)
+                    geo[k].append(lengths_s / len(pairs) * 1000.0)
                 if progress is not None:
                     progress(f"{load}: repeat {rep + 1}/{repeats}")
         finally:
@@ -100,6 +106,7 @@ def bench_inference(
             st[load] = {
                 "median_ms_per_pair": float(np.median(times[k])),
                 "ms_per_pair": [round(v, 4) for v in times[k]],
+                "region_lengths_median_ms_per_pair": float(np.median(geo[k])),
             }
     rows = []
     for st in settings:
@@ -125,21 +132,23 @@ def bench_inference(
 
 def format_table(doc: dict[str, Any]) -> str:
     busy = any("one core busy" in r for r in doc["rows"])
-    head = "| ONNX file | threads | spin | idle ms/pair |"
-    rule = "|---|---|---|---|"
+    head = "| ONNX file | threads | spin | idle ms/pair | + region lengths ms/pair |"
+    rule = "|---|---|---|---|---|"
     if busy:
         head += " one core busy ms/pair | busy / idle |"
         rule += "---|---|"
     lines = [
         f"{doc['scenario']}: {doc['pairs']} pairs, batches of {doc['batch_size']}, "
-        f"median of {doc['repeats']} repeats",
+        f"median of {doc['repeats']} repeats; ms/pair: drawing the inputs and the network, "
+        "then the region lengths",
         head,
         rule,
     ]
     for r in doc["rows"]:
         line = (
             f"| {Path(r['weights']).name} | {r['threads']} | {'yes' if r['spin'] else 'no'} | "
-            f"{r['idle']['median_ms_per_pair']:.2f} |"
+            f"{r['idle']['median_ms_per_pair']:.2f} | "
+            f"{r['idle']['region_lengths_median_ms_per_pair']:.2f} |"
         )
         if busy:
             line += (

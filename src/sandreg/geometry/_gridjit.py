@@ -58,15 +58,20 @@ def masked_astar(
     greed: float,
     g: np.ndarray,
     closed: np.ndarray,
+    heuristic: np.ndarray,
 ) -> np.ndarray:
     """Flat pixel indices of a cheapest 8-connected path ``start`` -> ``goal`` over ``free``
     pixels, or an empty array when there is none.
 
     A move costs its length (1 or sqrt 2) times the mean of its two pixels' factors: 1 inside
     ``inside``, ``penalty`` (>= 1) outside.  A diagonal move needs both pixels beside it free.
-    The heuristic is ``greed`` times the octile distance: with ``greed`` 1 it is admissible
-    (no factor is below 1) and the path is a cheapest one; above 1 the search expands fewer
-    pixels for a path at most ``greed`` times as costly.
+    The heuristic is ``greed`` times the octile distance to ``goal``, or, when ``heuristic``
+    is not empty, ``greed`` times ``heuristic[v]``: the free-space grid distance from each
+    pixel to ``goal`` (:func:`grid_distances`), which no path that pays factors >= 1 beats,
+    and which prunes every pixel that cannot reach the goal (inf).  With ``greed`` 1 either
+    is admissible and consistent, so the path is a cheapest one; the exact distances make
+    the search expand little more than the path when the region holds the free-space
+    shortest path.
 
     ``g`` (``H * W`` float64, all inf) and ``closed`` (``H * W`` bool, all False) are scratch
     buffers, reused across calls on one map: the pixels a search touched are reset on return,
@@ -80,6 +85,7 @@ def masked_astar(
     keys = np.empty(cap, dtype=np.float64)
     vals = np.empty(cap, dtype=np.int64)
     gr, gc = goal // w, goal % w
+    use_field = heuristic.shape[0] > 0
     g[start] = 0.0
     touched[0] = start
     n_touched = 1
@@ -112,6 +118,14 @@ def masked_astar(
                 step = _SQRT2 if dr != 0 and dc != 0 else 1.0
                 ng = g[u] + step * 0.5 * (fu + fv)
                 if ng < g[v]:
+                    if use_field:
+                        hv = heuristic[v]
+                        if hv == np.inf:
+                            continue
+                    else:
+                        ddr, ddc = abs(vr - gr), abs(vc - gc)
+                        lo, hi = min(ddr, ddc), max(ddr, ddc)
+                        hv = (hi - lo) + _SQRT2 * lo
                     if g[v] == np.inf:
                         if n_touched == touched.shape[0]:
                             t2 = np.empty(2 * n_touched, dtype=np.int64)
@@ -121,8 +135,6 @@ def masked_astar(
                         n_touched += 1
                     g[v] = ng
                     parent[v] = u
-                    ddr, ddc = abs(vr - gr), abs(vc - gc)
-                    lo, hi = min(ddr, ddc), max(ddr, ddc)
                     if size == cap:
                         cap *= 2
                         k2 = np.empty(cap, dtype=np.float64)
@@ -130,7 +142,7 @@ def masked_astar(
                         k2[:size] = keys[:size]
                         v2[:size] = vals[:size]
                         keys, vals = k2, v2
-                    size = _push(keys, vals, size, ng + greed * ((hi - lo) + _SQRT2 * lo), v)
+                    size = _push(keys, vals, size, ng + greed * hv, v)
     out = np.empty(0, dtype=np.int64)
     if found:
         out = _chain(parent, start, goal)
@@ -154,3 +166,46 @@ def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
         out[k] = node
         node = parent[node]
     return out
+
+
+@njit(cache=True)
+def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
+    """Dijkstra from ``source`` over free pixel centres (8 neighbours, no corner cutting, a
+    move costs its length): ``(H * W,)`` distances, inf where unreachable."""
+    h, w = free.shape
+    dist = np.full(h * w, np.inf)
+    done = np.zeros(h * w, dtype=np.bool_)
+    cap = 4096
+    keys = np.empty(cap, dtype=np.float64)
+    vals = np.empty(cap, dtype=np.int64)
+    dist[source] = 0.0
+    size = _push(keys, vals, 0, 0.0, source)
+    while size > 0:
+        u = vals[0]
+        size = _pop(keys, vals, size)
+        if done[u]:
+            continue
+        done[u] = True
+        ur, uc = u // w, u % w
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                vr, vc = ur + dr, uc + dc
+                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
+                    continue
+                if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
+                    continue
+                v = vr * w + vc
+                nd = dist[u] + (_SQRT2 if dr != 0 and dc != 0 else 1.0)
+                if nd < dist[v]:
+                    dist[v] = nd
+                    if size == cap:
+                        cap *= 2
+                        k2 = np.empty(cap, dtype=np.float64)
+                        v2 = np.empty(cap, dtype=np.int64)
+                        k2[:size] = keys[:size]
+                        v2[:size] = vals[:size]
+                        keys, vals = k2, v2
+                    size = _push(keys, vals, size, nd, v)
+    return dist

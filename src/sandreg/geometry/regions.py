@@ -115,6 +115,13 @@ class RegionPaths:
     Args:
         occupied: ``(H, W)`` bool grid.
         penalty: cost factor of a step outside the region (>= 1).
+
+    :meth:`path` with ``exact_heuristic=True`` first computes (once per goal pixel, then
+    cached) the free-space grid distances to the goal and guides the A* by them instead of
+    the octile distance: the same cheapest path (both heuristics are consistent), found
+    after expanding little more than the path itself instead of most of the region.  It
+    pays when several pairs share a goal (a planner's M goals: M - 1 distance maps for
+    M(M-1)/2 pairs).
     """
 
     def __init__(self, occupied: NDArray[np.bool_], *, penalty: float = REGION_PENALTY) -> None:
@@ -126,6 +133,8 @@ class RegionPaths:
         n = self.occupied.size
         self._g = np.full(n, np.inf)
         self._closed = np.zeros(n, dtype=bool)
+        self._fields: dict[int, NDArray[np.float64]] = {}
+        self._no_field = np.empty(0, dtype=np.float64)
 
     def path(
         self,
@@ -134,9 +143,10 @@ class RegionPaths:
         goal: NDArray[np.float64],
         *,
         shorten: bool = True,
+        exact_heuristic: bool = False,
     ) -> NDArray[np.float64] | None:
-        """See :func:`region_path`."""
-        from sandreg.geometry._gridjit import masked_astar
+        """See :func:`region_path` (and the class's docstring for ``exact_heuristic``)."""
+        from sandreg.geometry._gridjit import grid_distances, masked_astar
         from sandreg.geometry.paths import _free_cell, shorten_path
 
         occ = self.occupied
@@ -150,6 +160,11 @@ class RegionPaths:
             if r < 0:
                 return None
             cells.append(r * w + c)
+        heuristic = self._no_field
+        if exact_heuristic:
+            if cells[1] not in self._fields:
+                self._fields[cells[1]] = grid_distances(self.free, cells[1])
+            heuristic = self._fields[cells[1]]
         chain = masked_astar(
             self.free,
             np.ascontiguousarray(inside, dtype=bool),
@@ -159,6 +174,7 @@ class RegionPaths:
             1.0 + 1e-6,  # breaks ties towards the goal (equal-cost pixels abound on a grid)
             self._g,
             self._closed,
+            heuristic,
         )
         if not len(chain):
             return None

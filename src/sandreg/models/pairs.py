@@ -69,7 +69,7 @@ def _disc_window(
 
 def region_lengths(
     occupied: NDArray[np.bool_],
-    probs: NDArray[np.floating],
+    probs: NDArray[np.floating] | NDArray[np.uint8],
     pts: NDArray[np.float64],
     *,
     threshold: float = REGION_THRESHOLD,
@@ -81,7 +81,7 @@ def region_lengths(
     Args:
         occupied: ``(S, S)`` the map the regions were predicted on.
         probs: ``(K, R, R)`` region probabilities, ``R`` dividing ``S`` (enlarged by
-            nearest neighbour).
+            nearest neighbour); uint8 means probability times 255.
         pts: ``(K, 2, 2)`` the pairs, in ``occupied``'s pixels.
         threshold: region probability from which a pixel is in the region.
         radius: the goal discs added to each region.
@@ -95,17 +95,21 @@ def region_lengths(
 
     occ = np.asarray(occupied, dtype=bool)
     search = RegionPaths(occ)
+    pts = np.asarray(pts, dtype=np.float64)
     out = np.full(len(pts), np.nan)
-    for k, (a, b) in enumerate(np.asarray(pts, dtype=np.float64)):
+    # goals shared by several pairs get their free-space distances once, to guide the search
+    ends, counts = np.unique(pts[:, 1], axis=0, return_counts=True)
+    shared = {tuple(e) for e, c in zip(ends, counts) if c >= 3}
+    for k, (a, b) in enumerate(pts):
         p = np.asarray(probs[k])
         f = occ.shape[0] // p.shape[-1]
-        mask = p >= threshold
+        mask = p >= (threshold * 255.0 if p.dtype == np.uint8 else threshold)
         if f > 1:
             mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
         for centre in (a, b):
             rs, cs, disc = _disc_window(occ.shape, centre, radius)
             mask[rs, cs] |= disc
-        path = search.path(mask, a, b)
+        path = search.path(mask, a, b, exact_heuristic=tuple(b) in shared)
         if path is not None:
             out[k] = path_length(path)
     return out
@@ -251,16 +255,16 @@ class NetworkPairPredictor:
             regions[i:j] = np.rint(np.clip(probs, 0.0, 1.0) * 255.0)
             lengths[i:j] = np.asarray(norm, dtype=np.float64) * size * math.sqrt(2.0)
             t3 = time.perf_counter()
-            if self.lengths == "region":
-                geo = region_lengths(renderer.occupied, probs, net_pts[i:j])
-                found = np.isfinite(geo)
-                lengths[i:j][found] = geo[found]
-                from_region[i:j] = found
             render_s += t2 - t1
             infer_s += t3 - t2
-            lengths_s += time.perf_counter() - t3
         if regions is None:
             regions = np.empty((0, size, size), dtype=np.uint8)
+        if self.lengths == "region":  # all pairs at once: goals they share are reused
+            t4 = time.perf_counter()
+            geo = region_lengths(renderer.occupied, regions, net_pts)
+            from_region = np.isfinite(geo)
+            lengths[from_region] = geo[from_region]
+            lengths_s = time.perf_counter() - t4
         region_frame = NetworkFrame.fit(occupancy.shape, regions.shape[-1])
         lengths = at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1])
         timings = {"render": render_s, "inference": infer_s}
