@@ -184,3 +184,18 @@ def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
         assert row["busy_over_idle"] == pytest.approx(
             row["one core busy"]["median_ms_per_pair"] / row["idle"]["median_ms_per_pair"]
         )
+
+
+def test_bench_sreg_runs_region_and_regression_lengths_side_by_side() -> None:
+    from sandreg.bench.sreg import bench_sreg, format_table
+
+    doc = bench_sreg(["simple"], seeds=1, processes=False)
+    rows = {r["variant"]: r for r in doc["rows"]}
+    assert list(rows) == ["refined", "refined-regression", "raw"]
+    for r in rows.values():
+        assert r["success"] == r["runs"] == 1 and r["cost_ratio"] >= 1.0 - 1e-9
+    # only the default measures lengths in the regions
+    assert rows["refined"]["timings"]["lengths"] > 0
+    assert rows["refined-regression"]["timings"]["lengths"] == 0
+    assert rows["raw"]["timings"]["lengths"] == 0
+    assert "refined-regression" in format_table(doc) and "length" in format_table(doc)

@@ -75,8 +75,8 @@ def algorithms() -> list[Algorithm]:
         Algorithm("sff", "SFF", budget, SpaceFillingForest),
         Algorithm(
             "sreg-raw",
-            "S&Reg (paper: raw legs)",
-            {**budget, "k": K, "refine": False},
+            "S&Reg (paper: regression lengths, raw legs)",
+            {**budget, "k": K, "refine": False, "lengths": "regression"},
             SRegPlanner,
             True,
         ),
@@ -105,7 +105,8 @@ def _init_worker(threads: int) -> None:
     from sandreg.models.runtime import load_predictor
 
     t0 = time.perf_counter()
-    _WORKER["predictor"] = load_predictor(threads=threads)
+    predictor = load_predictor(threads=threads)
+    _WORKER["predictors"] = {"region": predictor, "regression": predictor.using("regression")}
     _WORKER["load_s"] = time.perf_counter() - t0
     _WORKER["pid"] = os.getpid()
 
@@ -119,8 +120,8 @@ def _run(task: Task) -> dict[str, Any]:
     sc = load_scenario(scenario)
     goals = sc.goals[:m]
     options = dict(algo.options)
-    if algo.needs_network:
-        options["predictor"] = _WORKER["predictor"]
+    if algo.needs_network:  # the loaded network, its lengths as the algorithm asks
+        options["predictor"] = _WORKER["predictors"][options.pop("lengths", "region")]
     planner = algo.factory(**options)
     t0 = time.perf_counter()
     r = planner.plan(sc.map, goals, rng=np.random.default_rng(seed))

@@ -1,7 +1,8 @@
 """``sandreg bench sreg``: the S&Reg planner end to end, against the exact optimum.
 
-For each scenario and seed: the refined planner (the default) and the paper's raw variant
-plan in this process with one loaded network (stage timings, cost / oracle optimum, raw cost,
+For each scenario and seed: the refined planner (the default, lengths from the regions),
+the same with the regression head's lengths (``refined-regression``), and the paper's raw
+variant (regression lengths, raw RRT legs) plan in this process with one loaded network (stage timings, cost / oracle optimum, raw cost,
 fallback legs, and every path checked by the exact checker); and the whole
 ``sandreg plan --scenario NAME --seed S`` command runs as a fresh process, timed from outside
 (wall and CPU seconds, peak memory), which is what a user waits for.  ``many-goals`` is a
@@ -27,7 +28,7 @@ import numpy as np
 
 from sandreg.scenarios import load_scenario
 
-STAGES = ("render", "inference", "tour", "paths", "refine", "total")
+STAGES = ("render", "inference", "lengths", "tour", "paths", "refine", "total")
 
 
 def many_goals_case(m: int = 50, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -70,14 +71,20 @@ def bench_sreg(
 
     planner = SRegPlanner()
     load_s = planner.load()
-    raw_planner = SRegPlanner(predictor=planner.predictor, refine=False)
+    assert planner.predictor is not None
+    regression = planner.predictor.using("regression")  # type: ignore[attr-defined]
+    variants = (
+        ("refined", planner),
+        ("refined-regression", SRegPlanner(predictor=regression)),
+        ("raw", SRegPlanner(predictor=regression, refine=False)),
+    )
     runs: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios:
             sc = load_scenario(name)
             optimum = plan_tour(sc.map, sc.goals, "oracle", tour_method="lkh").cost
             for seed in range(seeds):
-                for variant, p in (("refined", planner), ("raw", raw_planner)):
+                for variant, p in variants:
                     r = p.plan(sc.map, sc.goals, rng=np.random.default_rng(seed))
                     ok = bool(r.success and sc.map.path_free(r.path))
                     raw = sum(x.raw_cost for x in r.leg_records)
@@ -149,7 +156,8 @@ def _iqr(values: list[float]) -> list[float] | None:
 def summarise(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     keys = sorted(
-        {(r["scenario"], r["variant"]) for r in runs}, key=lambda k: (k[0], k[1] != "refined")
+        {(r["scenario"], r["variant"]) for r in runs},
+        key=lambda k: (k[0], ("refined", "refined-regression", "raw").index(k[1])),
     )
     for scenario, variant in keys:
         rs = [r for r in runs if r["scenario"] == scenario and r["variant"] == variant]
@@ -176,7 +184,7 @@ def summarise(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def format_table(doc: dict[str, Any]) -> str:
     head = (
-        f"{'scenario':11s} {'variant':8s} {'ok':>5s} {'cost/opt':>8s} {'raw/opt':>8s} "
+        f"{'scenario':11s} {'variant':18s} {'ok':>5s} {'cost/opt':>8s} {'raw/opt':>8s} "
         f"{'fallback':>8s} " + " ".join(f"{s[:6]:>6s}" for s in STAGES) + f" {'process':>8s}"
     )
     lines = [head, "-" * len(head)]
@@ -189,7 +197,7 @@ def format_table(doc: dict[str, Any]) -> str:
         raw = f"{r['raw_cost_ratio']:8.3f}" if r["raw_cost_ratio"] is not None else f"{'-':>8s}"
         wall = r["process_wall_s"]
         lines.append(
-            f"{r['scenario']:11s} {r['variant']:8s} {r['success']:2d}/{r['runs']:<2d} {cost} {raw} "
+            f"{r['scenario']:11s} {r['variant']:18s} {r['success']:2d}/{r['runs']:<2d} {cost} {raw} "
             f"{r['fallback_leg_rate']:8.1%} "
             + " ".join(ms(r["timings"][s]) for s in STAGES)
             + (f" {wall:7.2f}s" if wall is not None else f" {'-':>8s}")

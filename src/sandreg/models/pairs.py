@@ -199,6 +199,16 @@ class NetworkPairPredictor:
     def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         raise NotImplementedError
 
+    def using(self, lengths: str) -> NetworkPairPredictor:
+        """This predictor with its lengths from ``lengths``, sharing the loaded network."""
+        import copy
+
+        if lengths not in LENGTH_SOURCES:
+            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+        other = copy.copy(self)
+        other.lengths = lengths
+        return other
+
     def _batches(self, n: int) -> Iterator[tuple[int, int]]:
         for i in range(0, n, self.batch_size):
             yield i, min(n, i + self.batch_size)
