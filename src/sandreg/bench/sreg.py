@@ -2,8 +2,9 @@
 
 For each scenario and seed: the refined planner (the default, lengths from the regions),
 the same with the regression head's lengths (``refined-regression``), and the paper's raw
-variant (regression lengths, raw RRT legs) plan in this process with one loaded network (stage timings, cost / oracle optimum, raw cost,
-fallback legs, and every path checked by the exact checker); and the whole
+variant (regression lengths, raw RRT legs) plan in this process with one loaded network
+(stage timings, cost / oracle optimum, raw cost, fallback legs, and every path checked by
+the exact checker); and the whole
 ``sandreg plan --scenario NAME --seed S`` command runs as a fresh process, timed from outside
 (wall and CPU seconds, peak memory), which is what a user waits for.  ``many-goals`` is a
 256 px generated map with 50 goals (1,225 pairs), run as a process for its peak memory.
@@ -197,7 +198,8 @@ def format_table(doc: dict[str, Any]) -> str:
         raw = f"{r['raw_cost_ratio']:8.3f}" if r["raw_cost_ratio"] is not None else f"{'-':>8s}"
         wall = r["process_wall_s"]
         lines.append(
-            f"{r['scenario']:11s} {r['variant']:18s} {r['success']:2d}/{r['runs']:<2d} {cost} {raw} "
+            f"{r['scenario']:11s} {r['variant']:18s} {r['success']:2d}/{r['runs']:<2d} "
+            f"{cost} {raw} "
             f"{r['fallback_leg_rate']:8.1%} "
             + " ".join(ms(r["timings"][s]) for s in STAGES)
             + (f" {wall:7.2f}s" if wall is not None else f" {'-':>8s}")
