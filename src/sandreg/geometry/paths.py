@@ -3,9 +3,9 @@
 :func:`shorten_path` turns a feasible but wandering path (an RRT's first solution) into a
 short one that stays collision-free by the exact checker: a greedy *farthest visible*
 shortcut, then rounds of densify-and-shortcut that slide the bends onto the obstacle corners
-the path wraps around (local tightening).  It never leaves the path's homotopy class, so the
-result is close to the shortest path *of that class*; a path that went around the wrong side
-of an obstacle stays there.
+the path wraps around (local tightening), all in one numba kernel.  It never leaves the
+path's homotopy class, so the result is close to the shortest path *of that class*; a path
+that went around the wrong side of an obstacle stays there.
 
 :func:`grid_path` is a complete fallback: Dijkstra over the centres of free pixels with 8
 neighbours (a diagonal move only where both pixels beside it are free), joined to the exact
@@ -22,7 +22,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg.geometry._segjit import segment_free_fixed
-from sandreg.geometry.segments import FIXED_SCALE, path_length, segment_free
+from sandreg.geometry.segments import FIXED_SCALE
 
 
 def snap(points: ArrayLike) -> NDArray[np.float64]:
@@ -54,12 +54,6 @@ def _farthest_visible(occ: np.ndarray, fx: np.ndarray) -> np.ndarray:
         k += 1
         i = nxt
     return keep[:k]
-
-
-def _shortcut(occ: NDArray[np.bool_], pts: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    fx = np.rint(pts * FIXED_SCALE).astype(np.int64)
-    idx = _farthest_visible(occ, fx)
-    return pts[idx] if len(idx) else None
 
 
 def densify(path: ArrayLike, spacing: float) -> NDArray[np.float64]:
@@ -99,24 +93,134 @@ def shorten_path(
         ``(K, 2)`` with ``path[0]`` and ``path[-1]`` kept exactly; never longer than ``path``.
     """
     occ = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
-    pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    pts = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
     if len(pts) <= 2:
         return pts.copy()
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("path points must be finite numbers")
+    return _shorten(occ, pts, float(spacing), float(min_spacing), int(rounds))
+
+
+@njit(cache=True)
+def _length(pts: np.ndarray) -> float:
+    total = 0.0
+    for i in range(pts.shape[0] - 1):
+        total += math.hypot(pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1])
+    return total
+
+
+@njit(cache=True)
+def _fixed(pts: np.ndarray) -> np.ndarray:
+    return np.rint(pts * FIXED_SCALE).astype(np.int64)
+
+
+@njit(cache=True)
+def _cut(occ: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The greedy farthest-visible shortcut of ``pts``; empty when some point sees nothing
+    later (the polyline was not free)."""
+    idx = _farthest_visible(occ, _fixed(pts))
+    out = np.empty((idx.shape[0], 2))
+    for k in range(idx.shape[0]):
+        out[k] = pts[idx[k]]
+    return out
+
+
+@njit(cache=True)
+def _densify_snapped(pts: np.ndarray, spacing: float) -> np.ndarray:
+    """:func:`densify`, then the inserted points rounded to the fixed-point grid."""
+    n_out = 1
+    for i in range(pts.shape[0] - 1):
+        d = math.hypot(pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1])
+        n_out += max(1, math.ceil(d / spacing))
+    out = np.empty((n_out, 2))
+    out[0] = pts[0]
+    k = 1
+    for i in range(pts.shape[0] - 1):
+        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
+        n = max(1, math.ceil(math.hypot(bx - ax, by - ay) / spacing))
+        for j in range(1, n):
+            t = j / n
+            out[k, 0], out[k, 1] = ax + t * (bx - ax), ay + t * (by - ay)
+            k += 1
+        out[k, 0], out[k, 1] = bx, by
+        k += 1
+    for i in range(1, n_out - 1):  # every point but the two ends
+        out[i, 0] = np.rint(out[i, 0] * FIXED_SCALE) / FIXED_SCALE
+        out[i, 1] = np.rint(out[i, 1] * FIXED_SCALE) / FIXED_SCALE
+    return out
+
+
+@njit(cache=True)
+def _seg_free(occ: np.ndarray, ax: float, ay: float, bx: float, by: float) -> bool:
+    return segment_free_fixed(
+        occ,
+        np.int64(np.rint(ax * FIXED_SCALE)),
+        np.int64(np.rint(ay * FIXED_SCALE)),
+        np.int64(np.rint(bx * FIXED_SCALE)),
+        np.int64(np.rint(by * FIXED_SCALE)),
+    )
+
+
+@njit(cache=True)
+def _snap_bends(occ: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Move each bend onto a nearby grid point (obstacle corners are grid points) where that
+    is shorter and stays free, then drop bends that became unnecessary."""
+    pts = path.copy()
+    cand = np.empty((16, 2))
+    gain = np.empty(16)
+    for _ in range(2):
+        moved = False
+        for i in range(1, pts.shape[0] - 1):
+            ux, uy = pts[i - 1, 0], pts[i - 1, 1]
+            vx, vy = pts[i, 0], pts[i, 1]
+            wx, wy = pts[i + 1, 0], pts[i + 1, 1]
+            here = math.hypot(vx - ux, vy - uy) + math.hypot(wx - vx, wy - vy)
+            m = 0
+            for dx in range(-1, 3):
+                for dy in range(-1, 3):
+                    cx, cy = math.floor(vx) + dx, math.floor(vy) + dy
+                    if math.hypot(cx - vx, cy - vy) <= 1.5:
+                        cand[m, 0], cand[m, 1] = cx, cy
+                        gain[m] = here - (
+                            math.hypot(cx - ux, cy - uy) + math.hypot(wx - cx, wy - cy)
+                        )
+                        m += 1
+            order = np.argsort(-gain[:m], kind="mergesort")
+            for k in order:
+                if gain[k] <= 1e-9:
+                    break
+                cx, cy = cand[k, 0], cand[k, 1]
+                if _seg_free(occ, ux, uy, cx, cy) and _seg_free(occ, cx, cy, wx, wy):
+                    pts[i, 0], pts[i, 1] = cx, cy
+                    moved = True
+                    break
+        if not moved:
+            break
+        cut = _cut(occ, pts)
+        if cut.shape[0] > 0:
+            pts = cut
+    return pts
+
+
+@njit(cache=True)
+def _shorten(
+    occ: np.ndarray, pts: np.ndarray, spacing: float, min_spacing: float, rounds: int
+) -> np.ndarray:
     best = pts
-    cut = _shortcut(occ, pts)
-    if cut is not None and path_length(cut) <= path_length(best):
+    cut = _cut(occ, pts)
+    if cut.shape[0] > 0 and _length(cut) <= _length(best):
         best = cut
+    best_len = _length(best)
     stalled = 0
     step = spacing
     for k in range(rounds):
         # alternate directions: a bend left past a corner by the forward pass is pulled
         # back onto the corner by the backward pass (a one-way greedy stalls there)
-        dense = densify(best if k % 2 == 0 else best[::-1], step)
-        dense[1:-1] = snap(dense[1:-1])
-        cut = _shortcut(occ, dense)
-        if cut is not None and k % 2 == 1:
-            cut = cut[::-1]
-        if cut is None or path_length(cut) >= path_length(best) - 1e-9:
+        src = best if k % 2 == 0 else best[::-1].copy()
+        cut = _cut(occ, _densify_snapped(src, step))
+        if cut.shape[0] > 0 and k % 2 == 1:
+            cut = cut[::-1].copy()
+        if cut.shape[0] == 0 or _length(cut) >= best_len - 1e-9:
             stalled += 1
             if stalled == 2:  # neither direction improves: look closer, or stop
                 if step <= min_spacing:
@@ -125,37 +229,8 @@ def shorten_path(
             continue
         stalled = 0
         best = cut
+        best_len = _length(best)
     return _snap_bends(occ, best)
-
-
-def _snap_bends(occ: NDArray[np.bool_], pts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Move each bend onto a nearby grid point (obstacle corners are grid points) where that
-    is shorter and stays free, then drop bends that became unnecessary."""
-    pts = pts.copy()
-    offsets = np.array([(dx, dy) for dx in range(-1, 3) for dy in range(-1, 3)], dtype=float)
-    for _ in range(2):
-        moved = False
-        for i in range(1, len(pts) - 1):
-            u, v, w = pts[i - 1], pts[i], pts[i + 1]
-            cand = np.floor(v) + offsets
-            cand = cand[np.hypot(*(cand - v).T) <= 1.5]
-            gain = (np.hypot(*(v - u)) + np.hypot(*(w - v))) - (
-                np.hypot(*(cand - u).T) + np.hypot(*(w - cand).T)
-            )
-            for k in np.argsort(-gain):
-                if gain[k] <= 1e-9:
-                    break
-                c = cand[k]
-                if segment_free(occ, u, c) and segment_free(occ, c, w):
-                    pts[i] = c
-                    moved = True
-                    break
-        if not moved:
-            break
-        cut = _shortcut(occ, pts)
-        if cut is not None:
-            pts = cut
-    return pts
 
 
 def grid_path(
