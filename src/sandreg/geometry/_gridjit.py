@@ -170,42 +170,60 @@ def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
 
 @njit(cache=True)
 def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
-    """Dijkstra from ``source`` over free pixel centres (8 neighbours, no corner cutting, a
-    move costs its length): ``(H * W,)`` distances, inf where unreachable."""
+    """Shortest distances from ``source`` over free pixel centres (8 neighbours, no corner
+    cutting, a move costs its length): ``(H * W,)``, inf where unreachable.
+
+    Dijkstra with buckets of width 1 (Dial's algorithm): every move costs at least the
+    bucket width, so a pixel settled from bucket ``k`` only ever improves pixels of buckets
+    ``k + 1`` and ``k + 2``, and the order within a bucket does not matter: the distances are
+    exact, without a heap's log factor.
+    """
     h, w = free.shape
     dist = np.full(h * w, np.inf)
     done = np.zeros(h * w, dtype=np.bool_)
-    cap = 4096
-    keys = np.empty(cap, dtype=np.float64)
-    vals = np.empty(cap, dtype=np.int64)
+    cap = 1024
+    buckets = np.empty((3, cap), dtype=np.int64)
+    counts = np.zeros(3, dtype=np.int64)
     dist[source] = 0.0
-    size = _push(keys, vals, 0, 0.0, source)
-    while size > 0:
-        u = vals[0]
-        size = _pop(keys, vals, size)
-        if done[u]:
-            continue
-        done[u] = True
-        ur, uc = u // w, u % w
-        for dr in range(-1, 2):
-            for dc in range(-1, 2):
-                if dr == 0 and dc == 0:
-                    continue
-                vr, vc = ur + dr, uc + dc
-                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
-                    continue
-                if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
-                    continue
-                v = vr * w + vc
-                nd = dist[u] + (_SQRT2 if dr != 0 and dc != 0 else 1.0)
-                if nd < dist[v]:
-                    dist[v] = nd
-                    if size == cap:
-                        cap *= 2
-                        k2 = np.empty(cap, dtype=np.float64)
-                        v2 = np.empty(cap, dtype=np.int64)
-                        k2[:size] = keys[:size]
-                        v2[:size] = vals[:size]
-                        keys, vals = k2, v2
-                    size = _push(keys, vals, size, nd, v)
+    buckets[0, 0] = source
+    counts[0] = 1
+    pending = 1
+    k = 0
+    while pending > 0:
+        b = k % 3
+        i = 0
+        while i < counts[b]:  # the bucket can grow while it is read (never: moves >= 1)
+            u = buckets[b, i]
+            i += 1
+            if done[u]:
+                continue
+            done[u] = True
+            ur, uc = u // w, u % w
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    if dr == 0 and dc == 0:
+                        continue
+                    vr, vc = ur + dr, uc + dc
+                    if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
+                        continue
+                    if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
+                        continue
+                    v = vr * w + vc
+                    if done[v]:
+                        continue
+                    nd = dist[u] + (_SQRT2 if dr != 0 and dc != 0 else 1.0)
+                    if nd < dist[v]:
+                        dist[v] = nd
+                        t = int(nd) % 3
+                        if counts[t] == cap:
+                            grown = np.empty((3, 2 * cap), dtype=np.int64)
+                            grown[:, :cap] = buckets
+                            buckets = grown
+                            cap *= 2
+                        buckets[t, counts[t]] = v
+                        counts[t] += 1
+                        pending += 1
+        pending -= counts[b]
+        counts[b] = 0
+        k += 1
     return dist
