@@ -39,7 +39,10 @@ def compile_kernels() -> float:
         get_planner(name, tour_method="exact").plan(occ, goals, rng=rng)
     from sandreg.geometry.regions import region_path
 
-    region_path(grid, ~grid, goals[0], goals[1])  # the region lengths' A*
+    region_path(grid, ~grid, goals[0], goals[1])  # the region lengths' A*, both heuristics
+    from sandreg.geometry.regions import RegionPaths
+
+    RegionPaths(grid).path(~grid, goals[0], goals[1], exact_heuristic=True)
     _oracle_kernels(occ, goals)
     return time.perf_counter() - t0
 

@@ -173,3 +173,14 @@ def test_grid_distances_are_dijkstras() -> None:
         got = grid_distances(free, int(source))
         assert np.array_equal(np.isfinite(got), np.isfinite(want))
         assert np.allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=0, atol=1e-9)
+
+
+def test_an_end_point_that_is_not_free_has_no_region_path() -> None:
+    occ = np.zeros((10, 10), bool)
+    occ[4, 4] = occ[5, 5] = True  # (5, 5) is a pinch point: two occupied pixels touch there
+    every = np.ones(occ.shape, bool)
+    assert region_path(occ, every, np.array([5.0, 5.0]), np.array([8.5, 1.5])) is None
+    assert region_path(occ, every, np.array([8.5, 1.5]), np.array([4.5, 4.5])) is None
+    assert region_path(occ, every, np.array([1.5, 1.5]), np.array([8.5, 1.5])) is not None
+    with pytest.raises(ValueError, match="finite"):
+        RegionPaths(occ, penalty=float("inf"))

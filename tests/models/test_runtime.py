@@ -141,3 +141,34 @@ def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
     # the regions (and so the planner's sampling) do not depend on where lengths come from
     for k in (0, 17, 65):
         assert np.array_equal(region.regions[k], regression.regions[k])
+
+
+@pytest.mark.parametrize(
+    "name", ["office-500", "complex-crop-120x200"], ids=["larger", "smaller-non-square"]
+)
+def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
+    """Maps the network sees resized: the lengths are real paths on the map itself (never
+    below the exact length), not on the resized view, whose pooling closes thin gaps."""
+    from sandreg.geometry.oracle import shortest_paths
+    from sandreg.maps.families import generate_map
+
+    rng = np.random.default_rng(5)
+    if name == "office-500":
+        occ = generate_map("office", rng, 500)
+    else:
+        occ = load_scenario("complex").map.occupied[:120, :200].copy()
+    free = np.argwhere(~occ)
+    goals = free[rng.choice(len(free), 6, replace=False)][:, ::-1] + 0.5
+    exact_all = shortest_paths(occ, goals).lengths
+    ia, ib = np.triu_indices(len(goals), 1)
+    joined = np.isfinite(exact_all[ia, ib])
+    pairs = np.stack([goals[ia], goals[ib]], axis=1)[joined]
+    exact = exact_all[ia, ib][joined]
+    pred = OnnxPredictor().predict_pairs(OccupancyMap(occ), pairs)
+    assert pred.from_region is not None and pred.from_region.all()
+    rel = pred.lengths / exact - 1
+    assert rel.min() >= -1e-9 and np.median(rel) < 0.01
+    # each pair alone gets the length it gets among the others
+    for k in (0, len(pairs) - 1):
+        alone = OnnxPredictor().predict_pairs(OccupancyMap(occ), pairs[k : k + 1])
+        assert alone.lengths[0] == pred.lengths[k]

@@ -58,6 +58,7 @@ def masked_astar(
     greed: float,
     g: np.ndarray,
     closed: np.ndarray,
+    parent: np.ndarray,
     heuristic: np.ndarray,
 ) -> np.ndarray:
     """Flat pixel indices of a cheapest 8-connected path ``start`` -> ``goal`` over ``free``
@@ -73,12 +74,12 @@ def masked_astar(
     the search expand little more than the path when the region holds the free-space
     shortest path.
 
-    ``g`` (``H * W`` float64, all inf) and ``closed`` (``H * W`` bool, all False) are scratch
-    buffers, reused across calls on one map: the pixels a search touched are reset on return,
-    so a call costs what it explores, not the map's size.
+    ``g`` (``H * W`` float64, all inf), ``closed`` (``H * W`` bool, all False) and ``parent``
+    (``H * W`` int64, any values: read only where ``g`` was set) are scratch buffers, reused
+    across calls on one map: the pixels a search touched are reset on return, so a call
+    costs what it explores, not the map's size.
     """
     h, w = free.shape
-    parent = np.empty(h * w, dtype=np.int64)  # read only where g was set: left unfilled
     touched = np.empty(1024, dtype=np.int64)
     n_touched = 0
     cap = 1024

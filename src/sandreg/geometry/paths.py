@@ -30,12 +30,18 @@ def snap(points: ArrayLike) -> NDArray[np.float64]:
     return np.round(np.asarray(points, dtype=np.float64) * FIXED_SCALE) / FIXED_SCALE
 
 
+SHORTCUT_WINDOW = 256
+"""How many later points of the polyline a point tries to see in one shortcut pass."""
+
+
 @njit(cache=True)
 def _farthest_visible(occ: np.ndarray, fx: np.ndarray) -> np.ndarray:
     """Indices of a greedy shortcut of the fixed-point polyline ``fx`` (``(N, 2)`` int64).
 
-    From each kept point, the next one is the farthest later point it sees.  Returns an empty
-    array when some point sees no later point (the input itself was not free).
+    From each kept point, the next one is the farthest point it sees among the next
+    ``SHORTCUT_WINDOW`` (all of them on short paths; the window keeps a long path's pass
+    linear in its length instead of quadratic, and the later rounds go on straightening).
+    Returns an empty array when some point sees no later point (the input was not free).
     """
     n = fx.shape[0]
     keep = np.empty(n, dtype=np.int64)
@@ -44,7 +50,7 @@ def _farthest_visible(occ: np.ndarray, fx: np.ndarray) -> np.ndarray:
     i = 0
     while i < n - 1:
         nxt = -1
-        for j in range(n - 1, i, -1):
+        for j in range(min(n - 1, i + SHORTCUT_WINDOW), i, -1):
             if segment_free_fixed(occ, fx[i, 0], fx[i, 1], fx[j, 0], fx[j, 1]):
                 nxt = j
                 break

@@ -10,6 +10,8 @@ so the region always joins its goals when the map does.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -116,24 +118,27 @@ class RegionPaths:
         occupied: ``(H, W)`` bool grid.
         penalty: cost factor of a step outside the region (>= 1).
 
-    :meth:`path` with ``exact_heuristic=True`` first computes (once per goal pixel, then
-    cached) the free-space grid distances to the goal and guides the A* by them instead of
-    the octile distance: the same cheapest path (both heuristics are consistent), found
-    after expanding little more than the path itself instead of most of the region.  It
-    pays when several pairs share a goal (a planner's M goals: M - 1 distance maps for
-    M(M-1)/2 pairs).
+    :meth:`path` with ``exact_heuristic=True`` first computes the free-space grid distances
+    to the goal (kept for the next call with the same goal pixel) and guides the A* by them
+    instead of the octile distance: a path of the same cost (both heuristics are consistent;
+    among equally cheap grid paths the heuristic picks one, so the shortened lengths can
+    differ by a few percent), found after expanding little more than the path itself
+    instead of most of the region.  It pays when several pairs share a goal (a planner's M
+    goals: M - 1 distance maps for M(M-1)/2 pairs).
     """
 
     def __init__(self, occupied: NDArray[np.bool_], *, penalty: float = REGION_PENALTY) -> None:
-        if not penalty >= 1.0:
-            raise ValueError(f"penalty must be >= 1, got {penalty}")
+        if not (penalty >= 1.0 and math.isfinite(penalty)):
+            raise ValueError(f"penalty must be a finite number >= 1, got {penalty}")
         self.occupied = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
         self.free = ~self.occupied
         self.penalty = float(penalty)
         n = self.occupied.size
         self._g = np.full(n, np.inf)
         self._closed = np.zeros(n, dtype=bool)
-        self._fields: dict[int, NDArray[np.float64]] = {}
+        self._parent = np.empty(n, dtype=np.int64)
+        self._field_cell = -1  # the goal pixel of the distances held (one at a time)
+        self._field = np.empty(0, dtype=np.float64)
         self._no_field = np.empty(0, dtype=np.float64)
 
     def path(
@@ -148,6 +153,7 @@ class RegionPaths:
         """See :func:`region_path` (and the class's docstring for ``exact_heuristic``)."""
         from sandreg.geometry._gridjit import grid_distances, masked_astar
         from sandreg.geometry.paths import _free_cell, shorten_path
+        from sandreg.geometry.segments import point_free
 
         occ = self.occupied
         if np.shape(inside) != occ.shape:
@@ -157,14 +163,15 @@ class RegionPaths:
         cells = []
         for p in (s, g):
             c, r = _free_cell(occ, p)
-            if r < 0:
+            if r < 0 or not point_free(occ, p):  # (a point on a pinch is not free)
                 return None
             cells.append(r * w + c)
         heuristic = self._no_field
         if exact_heuristic:
-            if cells[1] not in self._fields:
-                self._fields[cells[1]] = grid_distances(self.free, cells[1])
-            heuristic = self._fields[cells[1]]
+            if cells[1] != self._field_cell:
+                self._field = grid_distances(self.free, cells[1])
+                self._field_cell = cells[1]
+            heuristic = self._field
         chain = masked_astar(
             self.free,
             np.ascontiguousarray(inside, dtype=bool),
@@ -174,6 +181,7 @@ class RegionPaths:
             1.0 + 1e-6,  # breaks ties towards the goal (equal-cost pixels abound on a grid)
             self._g,
             self._closed,
+            self._parent,
             heuristic,
         )
         if not len(chain):
@@ -204,7 +212,8 @@ def region_path(
     it only where the region misses a passage (so it exists whenever the map joins the
     goals).  Then :func:`sandreg.geometry.paths.shorten_path` pulls it taut against the map's
     obstacles (not the region's edge).  Its length is therefore the length of a real path: at
-    least the shortest path's, and equal to it up to the shortening's tolerance when the
-    region holds the shortest path.  Many regions on one map: :class:`RegionPaths`.
+    least the shortest path's; when the region holds the shortest path usually equal to it,
+    though in a wide region the grid path can pass a small obstacle on the other side, which
+    the shortening keeps.  Many regions on one map: :class:`RegionPaths`.
     """
     return RegionPaths(occupied, penalty=penalty).path(inside, start, goal, shorten=shorten)

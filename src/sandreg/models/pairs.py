@@ -11,9 +11,12 @@ small window (byte-identical to ``render_input``; tested).
 **Lengths.** By default (``lengths="region"``) a pair's length is not the regression head's
 output but the length of a real path that keeps to the pair's predicted region
 (:func:`region_lengths`): the network decides *which way* round the obstacles the path goes,
-exact geometry measures it.  A region that holds the shortest path gives its length to the
-shortening's tolerance (measured in docs/MODEL.md), and the length is never below the true
-one: it is a real path's.  ``lengths="regression"`` gives the paper's regression head.
+exact geometry measures it.  Measured on the map's own grid (maps up to
+:data:`FULL_RESOLUTION_PIXELS`), the length is a real path's, so never below the exact one;
+when the region holds the shortest path it is usually equal to it (p90 0.5-0.9% above on our
+test splits, docs/MODEL.md), but in a wide region the grid search can pass a small obstacle
+on its other side, which the shortening cannot undo (seen: 2-3%).  ``lengths="regression"``
+gives the paper's regression head.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from numpy.typing import NDArray
 from sandreg.data.sample import GOAL_RADIUS_PX
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.predictor import PairPrediction
+from sandreg.planners.predictor import PairPrediction, RegionStack
 
 
 def at_least_straight(
@@ -69,26 +72,30 @@ def _disc_window(
 
 def region_lengths(
     occupied: NDArray[np.bool_],
-    probs: NDArray[np.floating] | NDArray[np.uint8],
+    regions: RegionStack | Sequence[NDArray[np.generic]] | NDArray[np.generic],
     pts: NDArray[np.float64],
     *,
     threshold: float = REGION_THRESHOLD,
     radius: float = GOAL_RADIUS_PX,
 ) -> NDArray[np.float64]:
     """For each pair, the length of a real path that keeps to its region; NaN where the map
-    does not join the pair.
+    does not join the pair (or an end point is not free).
 
     Args:
-        occupied: ``(S, S)`` the map the regions were predicted on.
-        probs: ``(K, R, R)`` region probabilities, ``R`` dividing ``S`` (enlarged by
-            nearest neighbour); uint8 means probability times 255.
+        occupied: ``(H, W)`` the map to measure on.
+        regions: ``K`` region probabilities, each ``(H, W)``, or ``(R, R)`` with ``R``
+            dividing a square map's side (enlarged by nearest neighbour); uint8 means
+            probability times 255.
         pts: ``(K, 2, 2)`` the pairs, in ``occupied``'s pixels.
         threshold: region probability from which a pixel is in the region.
-        radius: the goal discs added to each region.
+        radius: the goal discs added to each region (pixels of ``occupied``).
 
     The path is :func:`sandreg.geometry.regions.region_path`'s: A* that keeps to the region
-    plus the two goal discs (leaving it only where it misses a passage), pulled taut
-    against the map's obstacles.
+    plus the two goal discs (leaving it only where it misses a passage), guided by the exact
+    free-space grid distances to the pair's second goal, pulled taut against the map's
+    obstacles.  The pairs are taken goal by goal, so each goal's distances are computed once
+    and held only while its pairs are measured; a pair's length does not depend on the other
+    pairs asked with it.
     """
     from sandreg.geometry.regions import RegionPaths
     from sandreg.geometry.segments import path_length
@@ -97,22 +104,28 @@ def region_lengths(
     search = RegionPaths(occ)
     pts = np.asarray(pts, dtype=np.float64)
     out = np.full(len(pts), np.nan)
-    # goals shared by several pairs get their free-space distances once, to guide the search
-    ends, counts = np.unique(pts[:, 1], axis=0, return_counts=True)
-    shared = {tuple(e) for e, c in zip(ends, counts) if c >= 3}
-    for k, (a, b) in enumerate(pts):
-        p = np.asarray(probs[k])
-        f = occ.shape[0] // p.shape[-1]
+    order = np.lexsort((pts[:, 1, 1], pts[:, 1, 0]))  # pairs sharing a second goal together
+    for k in order:
+        a, b = pts[k]
+        p = np.asarray(regions[k])
         mask = p >= (threshold * 255.0 if p.dtype == np.uint8 else threshold)
-        if f > 1:
+        if mask.shape != occ.shape:
+            f = occ.shape[0] // mask.shape[0]
+            if mask.shape[0] != mask.shape[1] or occ.shape != (f * mask.shape[0],) * 2:
+                raise ValueError(f"region shape {mask.shape} does not fit the map's {occ.shape}")
             mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
         for centre in (a, b):
             rs, cs, disc = _disc_window(occ.shape, centre, radius)
             mask[rs, cs] |= disc
-        path = search.path(mask, a, b, exact_heuristic=tuple(b) in shared)
+        path = search.path(mask, a, b, exact_heuristic=True)
         if path is not None:
             out[k] = path_length(path)
     return out
+
+
+FULL_RESOLUTION_PIXELS = 512 * 512
+"""Maps of at most this many pixels have their region lengths measured on their own grid;
+larger ones in the network frame (see :meth:`NetworkPairPredictor.predict_pairs`)."""
 
 
 _START_RGB = (255, 0, 0)
@@ -234,10 +247,12 @@ class NetworkPairPredictor:
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs.
 
-        With ``lengths="region"`` a length is that of a real path in the network frame's map
-        that keeps to the pair's region (:func:`region_lengths`); a pair the network frame's
-        map does not join keeps the regression head's.  A length is never below its pair's
-        straight-line distance (:func:`at_least_straight`).
+        With ``lengths="region"`` a length is that of a real path that keeps to the pair's
+        region (:func:`region_lengths`), measured on the map's own grid when it has at most
+        :data:`FULL_RESOLUTION_PIXELS` pixels, else in the network frame (where gaps
+        narrower than about ``1 / scale + 1`` map pixels are closed, so lengths through them
+        come out long); a pair that is not joined keeps the regression head's length.  A
+        length is never below its pair's straight-line distance (:func:`at_least_straight`).
         """
         pts = np.asarray(pairs, dtype=np.float64)
         if pts.ndim != 3 or pts.shape[1:] != (2, 2):
@@ -269,20 +284,27 @@ class NetworkPairPredictor:
             infer_s += t3 - t2
         if regions is None:
             regions = np.empty((0, size, size), dtype=np.uint8)
-        if self.lengths == "region":  # all pairs at once: goals they share are reused
-            t4 = time.perf_counter()
-            geo = region_lengths(renderer.occupied, regions, net_pts)
-            from_region = np.isfinite(geo)
-            lengths[from_region] = geo[from_region]
-            lengths_s = time.perf_counter() - t4
         region_frame = NetworkFrame.fit(occupancy.shape, regions.shape[-1])
-        lengths = at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1])
+        held = NetRegions(region_frame, regions)
+        map_lengths = frame.lengths_to_map(at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1]))
+        if self.lengths == "region":  # all pairs at once: the goals they share are reused
+            t4 = time.perf_counter()
+            if occupancy.occupied.size <= FULL_RESOLUTION_PIXELS:
+                radius = GOAL_RADIUS_PX / frame.scale
+                geo = region_lengths(occupancy.occupied, held, pts, radius=max(radius, 1.0))
+            else:
+                geo = frame.lengths_to_map(region_lengths(renderer.occupied, regions, net_pts))
+            from_region = np.isfinite(geo)
+            map_lengths[from_region] = np.maximum(
+                geo[from_region], np.hypot(*(pts[:, 1] - pts[:, 0]).T)[from_region]
+            )
+            lengths_s = time.perf_counter() - t4
         timings = {"render": render_s, "inference": infer_s}
         if self.lengths == "region":
             timings["lengths"] = lengths_s
         return PairPrediction(
-            lengths=frame.lengths_to_map(lengths),
-            regions=NetRegions(region_frame, regions),
+            lengths=map_lengths,
+            regions=held,
             timings=timings,
             from_region=from_region if self.lengths == "region" else None,
         )
