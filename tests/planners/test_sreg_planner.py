@@ -61,6 +61,29 @@ def test_complex_refined_is_near_optimal_and_raw_is_the_paper(planner) -> None:
     assert raw.cost > refined.cost
 
 
+def test_the_tour_is_solved_on_region_lengths_by_default(planner) -> None:
+    """The weight matrix against the exact all-pairs lengths: the default (real paths kept to
+    the regions) against the regression head's, side by side on `complex-24`."""
+    from sandreg.geometry.oracle import shortest_paths
+
+    sc = load_scenario("complex-24")
+    exact = shortest_paths(sc.map.occupied, sc.goals).lengths
+    iu = np.triu_indices(len(sc.goals), 1)
+    region = planner.plan(sc.map, sc.goals, rng=np.random.default_rng(0))
+    regression = get_planner(
+        "sreg", predictor=planner.predictor.using("regression"), repair_rounds=0
+    ).plan(sc.map, sc.goals, rng=np.random.default_rng(0))
+    assert region.timings["lengths"] > 0 and "lengths" not in regression.timings
+    err = {}
+    for name, r in (("region", region), ("regression", regression)):
+        check_tour(r, sc.map, sc.goals)
+        predicted = r.extras["predicted_lengths"][iu]
+        err[name] = np.abs(predicted - exact[iu]) / exact[iu]
+    assert (region.extras["predicted_lengths"][iu] >= exact[iu] - 1e-6).all()  # real paths
+    assert np.median(err["region"]) < 0.005 and np.percentile(err["region"], 90) < 0.02
+    assert np.median(err["regression"]) > 10 * np.median(err["region"])
+
+
 class MissThePassage:
     """A pair predictor whose regions are straight bands between the goals: through walls."""
 
