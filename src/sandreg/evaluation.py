@@ -157,10 +157,9 @@ def evaluate_samples(
     regression head's (raised to the straight line).  Either way each case also records the
     regression head's own output (``network``).
     """
-    from sandreg.models.pairs import LENGTH_SOURCES, region_lengths
+    from sandreg.models.pairs import check_lengths, region_lengths
 
-    if lengths not in LENGTH_SOURCES:
-        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+    check_lengths(lengths)
     ev = Evaluation(lengths=lengths)
     busy = geo_s = 0.0
     batch: list[Sample] = []

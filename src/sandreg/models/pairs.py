@@ -51,6 +51,14 @@ def at_least_straight(
 LENGTH_SOURCES = ("region", "regression")
 """Where a :class:`NetworkPairPredictor`'s lengths come from (see the module docstring)."""
 
+
+def check_lengths(lengths: str) -> str:
+    """``lengths`` when it is one of :data:`LENGTH_SOURCES`, else ValueError naming them."""
+    if lengths not in LENGTH_SOURCES:
+        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+    return lengths
+
+
 REGION_THRESHOLD = 0.5
 """Region probability from which a pixel belongs to the region a length's path keeps to."""
 
@@ -203,11 +211,9 @@ class NetworkPairPredictor:
     def __init__(self, input_size: int, batch_size: int = 16, lengths: str = "region") -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if lengths not in LENGTH_SOURCES:
-            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
         self.input_size = int(input_size)
         self.batch_size = int(batch_size)
-        self.lengths = lengths
+        self.lengths = check_lengths(lengths)
 
     def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         raise NotImplementedError
@@ -216,10 +222,8 @@ class NetworkPairPredictor:
         """This predictor with its lengths from ``lengths``, sharing the loaded network."""
         import copy
 
-        if lengths not in LENGTH_SOURCES:
-            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
         other = copy.copy(self)
-        other.lengths = lengths
+        other.lengths = check_lengths(lengths)
         return other
 
     def _batches(self, n: int) -> Iterator[tuple[int, int]]:
@@ -295,9 +299,7 @@ class NetworkPairPredictor:
             else:
                 geo = frame.lengths_to_map(region_lengths(renderer.occupied, regions, net_pts))
             from_region = np.isfinite(geo)
-            map_lengths[from_region] = np.maximum(
-                geo[from_region], np.hypot(*(pts[:, 1] - pts[:, 0]).T)[from_region]
-            )
+            map_lengths[from_region] = at_least_straight(geo, pts[:, 0], pts[:, 1])[from_region]
             lengths_s = time.perf_counter() - t4
         timings = {"render": render_s, "inference": infer_s}
         if self.lengths == "region":

@@ -145,10 +145,9 @@ def load_predictor(
 ) -> NetworkPairPredictor:
     """The S&Reg network as a pair predictor (shipped weights when ``weights`` is None);
     ``lengths``: ``region`` or ``regression`` (:mod:`sandreg.models.pairs`)."""
-    from sandreg.models.pairs import LENGTH_SOURCES
+    from sandreg.models.pairs import check_lengths
 
-    if lengths not in LENGTH_SOURCES:
-        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+    check_lengths(lengths)
     chosen = resolve_runtime(runtime, device, weights)
     if chosen == "onnx":
         return OnnxPredictor(weights, batch_size=batch_size or 8, threads=threads, lengths=lengths)

@@ -122,11 +122,10 @@ class SRegPlanner:
         connect_regions: bool = True,
         tour_method: str = "lkh",
     ) -> None:
-        from sandreg.models.pairs import LENGTH_SOURCES
+        from sandreg.models.pairs import check_lengths
         from sandreg.models.runtime import resolve_runtime
 
-        if lengths not in LENGTH_SOURCES:
-            raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
+        check_lengths(lengths)
         if not 0 <= k <= 1:
             raise ValueError(f"k must be in [0, 1], got {k}")
         if not 0 < threshold < 1:
