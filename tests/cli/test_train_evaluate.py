@@ -61,8 +61,8 @@ def trained(tmp_path_factory):
     return root
 
 
-def test_evaluate_on_our_split(trained) -> None:
-    out = trained / "report"
+def _evaluate(trained, out, *options: str) -> tuple[dict, list[dict]]:
+    """``sandreg evaluate`` of the trained run on its test split: metrics and CSV rows."""
     r = sandreg(
         "evaluate",
         "--weights",
@@ -71,14 +71,21 @@ def test_evaluate_on_our_split(trained) -> None:
         str(trained / "ds"),
         "--out",
         str(out),
+        *options,
     )
     assert r.returncode == 0, r.stderr[-2000:]
-    m = json.loads((out / "metrics.json").read_text())
+    return json.loads((out / "metrics.json").read_text()), list(
+        csv.DictReader(open(out / "predictions.csv"))
+    )
+
+
+def test_evaluate_on_our_split(trained) -> None:
+    out = trained / "report"
+    m, rows = _evaluate(trained, out)
     for key in ("n", "median_rel_error", "mae", "mse", "mse_euclidean", "dice", "iou", "coverage"):
         assert key in m
     n_test = len(Dataset.open(trained / "ds").split("test"))  # by map identity
     assert m["n"] == n_test > 0
-    rows = list(csv.DictReader(open(out / "predictions.csv")))
     assert len(rows) == n_test and set(rows[0]) >= {"case", "predicted", "exact", "euclidean"}
     assert all(float(r["exact"]) >= float(r["euclidean"]) - 1e-6 for r in rows)
     # planners never use a length below the straight line; the network's own output is kept
@@ -92,22 +99,8 @@ def test_evaluate_on_our_split(trained) -> None:
     for f in ("lengths.png", "regions.png"):
         assert (out / f).stat().st_size > 5000
     # the regression head's lengths, raised to the straight line
-    reg = trained / "report-regression"
-    r = sandreg(
-        "evaluate",
-        "--weights",
-        str(trained / "run" / "best.pt"),
-        "--data",
-        str(trained / "ds"),
-        "--out",
-        str(reg),
-        "--lengths",
-        "regression",
-    )
-    assert r.returncode == 0, r.stderr[-2000:]
-    m2 = json.loads((reg / "metrics.json").read_text())
+    m2, rows2 = _evaluate(trained, trained / "report-regression", "--lengths", "regression")
     assert m2["lengths"] == "regression" and m2["region_length_share"] == 0.0
-    rows2 = list(csv.DictReader(open(reg / "predictions.csv")))
     assert all(float(r["predicted"]) >= float(r["network"]) - 1e-4 for r in rows2)
     assert [r["network"] for r in rows2] == [r["network"] for r in rows]
     assert m2["median_rel_error_network"] == pytest.approx(m["median_rel_error_network"])
