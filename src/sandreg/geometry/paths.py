@@ -285,13 +285,20 @@ def grid_path(
     while chain[-1] != cells[0]:
         chain.append(int(pred[chain[-1]]))
     chain.reverse()
-    rc = np.array(chain)
-    centres = np.stack([rc % w + 0.5, rc // w + 0.5], axis=1)
+    return cells_path(np.array(chain), w, s, g)
+
+
+def cells_path(
+    cells: NDArray[np.int64], width: int, start: NDArray[np.float64], goal: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The polyline ``start``, the centres of the grid path ``cells`` (flat indices on a grid
+    ``width`` pixels wide) where its move direction changes, ``goal``."""
+    centres = np.stack([cells % width + 0.5, cells // width + 0.5], axis=1)
     if len(centres) > 2:  # keep only the centres where the move direction changes
         step = np.diff(centres, axis=0)
         turn = np.any(step[1:] != step[:-1], axis=1)
         centres = np.vstack([centres[:1], centres[1:-1][turn], centres[-1:]])
-    return np.vstack([s, centres, g])
+    return np.vstack([start, centres, goal])
 
 
 def _free_cell(occ: NDArray[np.bool_], p: NDArray[np.float64]) -> tuple[int, int]:

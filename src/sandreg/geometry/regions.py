@@ -152,7 +152,7 @@ class RegionPaths:
     ) -> NDArray[np.float64] | None:
         """See :func:`region_path` (and the class's docstring for ``exact_heuristic``)."""
         from sandreg.geometry._gridjit import grid_distances, masked_astar
-        from sandreg.geometry.paths import _free_cell, shorten_path
+        from sandreg.geometry.paths import _free_cell, cells_path, shorten_path
         from sandreg.geometry.segments import point_free
 
         occ = self.occupied
@@ -186,12 +186,7 @@ class RegionPaths:
         )
         if not len(chain):
             return None
-        centres = np.stack([chain % w + 0.5, chain // w + 0.5], axis=1)
-        if len(centres) > 2:  # only the centres where the move direction changes
-            step = np.diff(centres, axis=0)
-            turn = np.any(step[1:] != step[:-1], axis=1)
-            centres = np.vstack([centres[:1], centres[1:-1][turn], centres[-1:]])
-        path = np.vstack([s, centres, g])
+        path = cells_path(chain, w, s, g)
         return shorten_path(occ, path) if shorten else path
 
 
