@@ -167,15 +167,21 @@ def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
     )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "busy / idle" in r.stdout and "sreg-compact.onnx" in r.stdout
-    assert "region lengths ms/pair" in r.stdout
+    assert "sreg-compact-fp32.onnx" in r.stdout and "region lengths ms/pair" in r.stdout
     doc = json.loads(out.read_text())
     assert doc["pairs"] == 10 and doc["batch_size"] == 8
-    assert {(row["threads"], row["spin"]) for row in doc["rows"]} == {
-        (1, False),
-        (1, True),
-        (2, False),
-        (2, True),
+    # both runtimes, each on its shipped file; spinning is ONNX Runtime's setting only
+    assert {(row["runtime"], row["threads"], row["spin"]) for row in doc["rows"]} == {
+        ("onnx", 1, False),
+        ("onnx", 1, True),
+        ("onnx", 2, False),
+        ("onnx", 2, True),
+        ("openvino", 1, None),
+        ("openvino", 2, None),
     }
+    for row in doc["rows"]:
+        name = "sreg-compact-fp32.onnx" if row["runtime"] == "openvino" else "sreg-compact.onnx"
+        assert row["weights"].endswith(name)
     for row in doc["rows"]:
         for load in ("idle", "one core busy"):
             assert len(row[load]["ms_per_pair"]) == 2

@@ -13,7 +13,15 @@ from sandreg.data.sample import render_input
 from sandreg.errors import OptionError
 from sandreg.maps import OccupancyMap
 from sandreg.models.pairs import PairRenderer, at_least_straight
-from sandreg.models.runtime import OnnxPredictor, resolve_runtime, shipped_onnx_path
+from sandreg.models.runtime import (
+    OnnxPredictor,
+    OpenVinoPredictor,
+    WeightsError,
+    load_predictor,
+    openvino_has_bf16,
+    resolve_runtime,
+    shipped_onnx_path,
+)
 from sandreg.planners.predictor import PairPredictor
 from sandreg.scenarios import load_scenario
 
@@ -55,6 +63,87 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> No
     assert isinstance(onnx, PairPredictor) and isinstance(torch_predictor, PairPredictor)
 
 
+def _complex_pairs() -> tuple[OccupancyMap, np.ndarray]:
+    sc = load_scenario("complex")
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    return sc.map, np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+
+
+def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
+    """The float file OpenVINO runs is ``export-onnx --precision fp32`` of the shipped .pt:
+    same source hash, and in f32 it computes what ONNX Runtime computes on it (which
+    test_export checks against PyTorch), through OpenVINO's own uint8 input scaling."""
+    path = shipped_onnx_path("openvino")
+    pt = path.parent / "sreg-compact.pt"
+    ov = OpenVinoPredictor(precision="f32", lengths="regression")
+    assert ov.path == path and ov.meta["precision"] == "fp32"
+    assert ov.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    ort = OnnxPredictor(path)
+    sc = load_scenario("complex")
+    x = np.stack([render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 5]) for k in range(6)])
+    r_ov, l_ov = ov.forward_uint8(x)
+    r_ort, l_ort = ort.forward_uint8(x)
+    assert r_ov.shape == r_ort.shape == (6, 128, 128)
+    np.testing.assert_allclose(l_ov, l_ort, rtol=1e-4)
+    np.testing.assert_allclose(r_ov, r_ort, atol=1e-4)
+    # the float entry point draws the same inputs
+    r_f, l_f = ov.forward(x.astype(np.float32) / np.float32(255.0))
+    assert np.array_equal(r_f, r_ov) and np.array_equal(l_f, l_ov)
+
+
+@pytest.mark.skipif(not openvino_has_bf16(), reason="this CPU has no bfloat16")
+def test_openvino_bf16_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
+    """bf16 on the float graph against fp32 PyTorch: the network's own outputs (regression
+    lengths within 1% median, 5% each; regions at 0.5 agree on 98% of pixels), and the
+    planner's region lengths within 0.5% of the int8 runtime's."""
+    ov = OpenVinoPredictor(lengths="regression")
+    assert ov.precision.startswith("openvino bf16")
+    occ, pairs = _complex_pairs()
+    a = ov.predict_pairs(occ, pairs)
+    b = torch_predictor.predict_pairs(occ, pairs)
+    rel = np.abs(a.lengths - b.lengths) / b.lengths
+    assert np.median(rel) < 0.01 and rel.max() < 0.05
+    agree = [((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() for k in range(len(pairs))]
+    assert min(agree) >= 0.98
+    ov_region = ov.using("region").predict_pairs(occ, pairs)
+    int8_region = OnnxPredictor().predict_pairs(occ, pairs)
+    rel = np.abs(ov_region.lengths - int8_region.lengths) / int8_region.lengths
+    assert np.median(rel) < 1e-3 and rel.max() < 0.05
+    assert isinstance(ov, PairPredictor)
+
+
+def test_openvino_batches_of_any_size_agree(rng) -> None:
+    """One compiled model takes any batch size: a pair alone gets what it gets in a batch."""
+    occ, pairs = _complex_pairs()
+    ov = OpenVinoPredictor(batch_size=5, precision="f32", lengths="regression")
+    full = ov.predict_pairs(occ, pairs[:13])
+    for k in (0, 7, 12):
+        alone = ov.predict_pairs(occ, pairs[k : k + 1])
+        assert alone.lengths[0] == pytest.approx(full.lengths[k], rel=1e-5)
+        np.testing.assert_allclose(alone.regions[0], full.regions[k], atol=1e-5)
+
+
+def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not an onnx file")
+    with pytest.raises(WeightsError, match="cannot load"):
+        OpenVinoPredictor(bad)
+    with pytest.raises(WeightsError, match="not found"):
+        OpenVinoPredictor(tmp_path / "missing.onnx")
+    with pytest.raises(OptionError, match="precision"):
+        OpenVinoPredictor(precision="int4")
+    import onnx
+    from onnx import TensorProto, helper
+
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, [None, 3, 256, 256])
+    y = helper.make_tensor_value_info("region", TensorProto.FLOAT, [None, 3, 256, 256])
+    graph = helper.make_graph([helper.make_node("Relu", ["image"], ["region"])], "g", [x], [y])
+    foreign = tmp_path / "foreign.onnx"
+    onnx.save(helper.make_model(graph), str(foreign))
+    with pytest.raises(WeightsError, match="not a sandreg S&Reg model"):
+        OpenVinoPredictor(foreign)
+
+
 def test_predictions_come_back_in_the_map_frame() -> None:
     """A 600x400 map: regions on its grid, lengths in its pixels (the network sees 256 px)."""
     from sandreg.geometry.oracle import shortest_path
@@ -93,12 +182,18 @@ def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
 
 
 def test_runtime_choice() -> None:
-    assert resolve_runtime("auto", "cpu", None) == "onnx"
+    fast = "openvino" if openvino_has_bf16() else "onnx"
+    assert resolve_runtime("auto", "cpu", None) == fast
+    assert resolve_runtime("auto", "cpu", "mine.onnx") == fast
     assert resolve_runtime("auto", "cpu", "mine.pt") == "torch"
     assert resolve_runtime("auto", "cuda", None) == "torch"
+    assert load_predictor().name == fast
+    assert load_predictor(runtime="onnx").name == "onnx"
     for args, message in [
         (("onnx", "cuda", None), "CPU only"),
+        (("openvino", "cuda:0", None), "CPU only"),
         (("onnx", "cpu", "m.pt"), "needs .onnx"),
+        (("openvino", "cpu", "m.pt"), "needs .onnx"),
         (("torch", "cpu", "m.onnx"), "needs .pt"),
         (("fast", "cpu", None), "runtime must be"),
         (("auto", "cpu", "m.txt"), ".pt or .onnx"),

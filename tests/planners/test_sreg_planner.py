@@ -43,7 +43,7 @@ def test_shipped_weights_plan_a_small_map(planner) -> None:
     # every leg crossed the wall through the door, so the tour is at least twice the detour
     exact = plan_tour(occ, goals, "oracle").cost
     assert exact - 1e-6 <= r.cost <= 1.25 * exact
-    assert r.extras["predictor"] in ("onnx", "torch")
+    assert r.extras["predictor"] in ("openvino", "onnx", "torch")
 
 
 def test_complex_refined_is_near_optimal_and_raw_is_the_paper(planner) -> None:

@@ -1,11 +1,12 @@
 """``sandreg bench inference``: the network's time per goal pair, as the planner pays it.
 
 Every pair of a scenario's goals goes through ``predict_pairs`` (drawing the inputs, the
-forward pass in batches, the regions kept as the planner keeps them), for each ONNX file,
-thread count and spin setting asked for; the figure is the median over repeats of the whole
-call's time divided by the pairs, less the region lengths' share (the paths measured in the
-predicted regions, :func:`sandreg.models.pairs.region_lengths`), which is reported beside it
-(idle machine). Each setting runs on an idle machine and, with ``busy``,
+forward pass in batches, the regions kept as the planner keeps them), for each runtime
+(``openvino``, ``onnx``), ONNX file, thread count and spin setting asked for (spinning is
+ONNX Runtime's; each runtime's default file is its shipped one); the figure is the median
+over repeats of the whole call's time divided by the pairs, less the region lengths' share
+(the paths measured in the predicted regions, :func:`sandreg.models.pairs.region_lengths`),
+which is reported beside it (idle machine). Each setting runs on an idle machine and, with ``busy``,
 again while a second process spins on one core (another job holding a core: the case where
 a thread policy can collapse). The settings alternate within each repeat, so they share
 whatever else the machine does, and ratios between them are side by side.
@@ -51,6 +52,7 @@ class _Busy:
 def bench_inference(
     weights: Sequence[str | None] = (None,),
     *,
+    runtimes: Sequence[str] = ("openvino", "onnx"),
     scenario: str = "complex",
     threads: Sequence[int | None] = (None,),
     spin: Sequence[bool] = (False,),
@@ -60,27 +62,41 @@ def bench_inference(
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Time ``predict_pairs`` on every pair of ``scenario``'s goals for each setting."""
-    from sandreg.models.runtime import OnnxPredictor, default_threads, shipped_onnx_path
+    from sandreg.models.runtime import (
+        OnnxPredictor,
+        OpenVinoPredictor,
+        default_threads,
+        shipped_onnx_path,
+    )
     from sandreg.scenarios import load_scenario
 
     sc = load_scenario(scenario)
     ia, ib = np.triu_indices(len(sc.goals), 1)
     pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
     settings: list[dict[str, Any]] = []
-    for w in weights:
-        for t in threads:
-            for s in spin:
-                path = Path(w) if w is not None else shipped_onnx_path()
-                predictor = OnnxPredictor(path, batch_size=batch_size, threads=t, spin=s)
-                predictor.predict_pairs(sc.map, pairs[: batch_size * 2])  # warm up
-                settings.append(
-                    {
-                        "weights": str(path),
-                        "threads": t or default_threads(),
-                        "spin": s,
-                        "predictor": predictor,
-                    }
-                )
+    for runtime in runtimes:
+        for w in weights:
+            for t in threads:
+                for s in spin if runtime == "onnx" else (None,):
+                    path = Path(w) if w is not None else shipped_onnx_path(runtime)
+                    predictor: OnnxPredictor | OpenVinoPredictor
+                    if runtime == "onnx":
+                        predictor = OnnxPredictor(
+                            path, batch_size=batch_size, threads=t, spin=bool(s)
+                        )
+                    else:
+                        predictor = OpenVinoPredictor(path, batch_size=batch_size, threads=t)
+                    predictor.predict_pairs(sc.map, pairs[: batch_size * 2])  # warm up
+                    settings.append(
+                        {
+                            "runtime": runtime,
+                            "precision": predictor.precision,
+                            "weights": str(path),
+                            "threads": t or default_threads(),
+                            "spin": s,
+                            "predictor": predictor,
+                        }
+                    )
     loads = ("idle", "one core busy") if busy else ("idle",)
     for load in loads:
         times: list[list[float]] = [[] for _ in settings]
@@ -132,8 +148,8 @@ def bench_inference(
 
 def format_table(doc: dict[str, Any]) -> str:
     busy = any("one core busy" in r for r in doc["rows"])
-    head = "| ONNX file | threads | spin | idle ms/pair | + region lengths ms/pair |"
-    rule = "|---|---|---|---|---|"
+    head = "| runtime | ONNX file | threads | spin | idle ms/pair | + region lengths ms/pair |"
+    rule = "|---|---|---|---|---|---|"
     if busy:
         head += " one core busy ms/pair | busy / idle |"
         rule += "---|---|"
@@ -145,8 +161,9 @@ def format_table(doc: dict[str, Any]) -> str:
         rule,
     ]
     for r in doc["rows"]:
+        spin = {None: "-", True: "yes", False: "no"}[r["spin"]]
         line = (
-            f"| {Path(r['weights']).name} | {r['threads']} | {'yes' if r['spin'] else 'no'} | "
+            f"| {r['precision']} | {Path(r['weights']).name} | {r['threads']} | {spin} | "
             f"{r['idle']['median_ms_per_pair']:.2f} | "
             f"{r['idle']['region_lengths_median_ms_per_pair']:.2f} |"
         )

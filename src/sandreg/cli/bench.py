@@ -87,14 +87,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--weights",
         default=None,
         metavar="A.onnx[,B.onnx]",
-        help="ONNX files to compare (default: the shipped one)",
+        help="ONNX files to compare (default: each runtime's shipped one)",
+    )
+    inf.add_argument(
+        "--runtime",
+        choices=("openvino", "onnx", "both"),
+        default="both",
+        help="what runs the network: openvino (bf16 on the float file), onnx (ONNX Runtime "
+        "on the int8 file) or both, side by side (default)",
     )
     inf.add_argument("--scenario", type=SCENARIOS, default="complex", help="its goals' pairs")
     inf.add_argument(
         "--threads", type=_int_list, default=None, help="e.g. 1,2 (default: the usable cores)"
     )
     inf.add_argument(
-        "--spin", choices=("no", "yes", "both"), default="no", help="idle threads spin"
+        "--spin",
+        choices=("no", "yes", "both"),
+        default="no",
+        help="ONNX Runtime's idle threads spin",
     )
     inf.add_argument("--batch-size", type=int_range(1, 1024), default=8)
     inf.add_argument("--repeats", type=int_range(1, 1000), default=5)
@@ -132,8 +142,10 @@ def _inference(args: argparse.Namespace) -> int:
                 raise OptionError(f"--weights: {w} is not an .onnx file")
         weights = list(given)
     spin = {"no": [False], "yes": [True], "both": [False, True]}[args.spin]
+    runtimes = ["openvino", "onnx"] if args.runtime == "both" else [args.runtime]
     doc = bench_inference(
         weights,
+        runtimes=runtimes,
         scenario=args.scenario.split(",")[0],
         threads=args.threads or [None],
         spin=spin,

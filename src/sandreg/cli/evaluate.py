@@ -38,9 +38,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--runtime",
-        choices=("torch", "onnx"),
+        choices=("torch", "openvino", "onnx"),
         default="torch",
-        help="torch (default; the shipped .pt) or onnx (the shipped int8 .onnx, as planning runs)",
+        help="torch (default; the shipped .pt), openvino (the shipped float .onnx in bf16, as "
+        "planning runs on a CPU with bf16) or onnx (ONNX Runtime on the shipped int8 .onnx)",
     )
     p.add_argument("--batch-size", type=int_range(1, 65_536), default=32)
     p.add_argument(
@@ -75,11 +76,10 @@ def run(args: argparse.Namespace) -> int:
         weights = args.weights or shipped_weights_path()
     else:
         predictor = load_predictor(
-            args.weights, device=args.device, runtime="onnx", batch_size=args.batch_size
+            args.weights, device=args.device, runtime=args.runtime, batch_size=args.batch_size
         )
-        meta = predictor.session.get_modelmeta().custom_metadata_map
-        precision = f"onnx {meta.get('precision', '?')}"
-        weights = args.weights or shipped_onnx_path()
+        precision = predictor.precision
+        weights = args.weights or shipped_onnx_path(args.runtime)
     skipped: list[dict[str, object]] = []
     if args.cemp:
         from sandreg.data.cemp import CempSplit, UnreachableCase

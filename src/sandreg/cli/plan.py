@@ -73,7 +73,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     opts.add_argument("--weights", metavar="FILE", help="sreg: network weights (.onnx or .pt)")
     opts.add_argument("--device", metavar="DEV", help="sreg: cpu (default) or cuda[:N]")
     opts.add_argument(
-        "--runtime", choices=("auto", "onnx", "torch"), help="sreg: what runs the network"
+        "--runtime",
+        choices=("auto", "openvino", "onnx", "torch"),
+        help="sreg: what runs the network",
     )
     opts.add_argument(
         "--max-samples",

@@ -218,6 +218,13 @@ class NetworkPairPredictor:
     def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         raise NotImplementedError
 
+    def forward_uint8(
+        self, x: NDArray[np.uint8]
+    ) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+        """:meth:`forward` on drawn ``uint8`` inputs (``x / 255``); a runtime that scales
+        the inputs itself overrides this and saves the float copy."""
+        return self.forward(x.astype(np.float32) / np.float32(255.0))
+
     def using(self, lengths: str) -> NetworkPairPredictor:
         """This predictor with its lengths from ``lengths``, sharing the loaded network."""
         import copy
@@ -242,7 +249,7 @@ class NetworkPairPredictor:
             chunk = np.stack(list(images[i:j]))
             if chunk.shape[1:] != (3, size, size):
                 raise ValueError(f"inputs must be (3, {size}, {size}), got {chunk.shape[1:]}")
-            probs, norm = self.forward(chunk.astype(np.float32) / np.float32(255.0))
+            probs, norm = self.forward_uint8(chunk.astype(np.uint8, copy=False))
             f = size // probs.shape[-1]
             regions[i:j] = np.repeat(np.repeat(probs, f, axis=-2), f, axis=-1) if f > 1 else probs
             lengths[i:j] = np.asarray(norm, dtype=np.float64) * size * math.sqrt(2.0)
@@ -276,9 +283,8 @@ class NetworkPairPredictor:
             t1 = time.perf_counter()
             for b in range(j - i):
                 renderer.render_into(buf[b], net_pts[i + b, 0], net_pts[i + b, 1])
-            x = buf[: j - i].astype(np.float32) / np.float32(255.0)
             t2 = time.perf_counter()
-            probs, norm = self.forward(x)
+            probs, norm = self.forward_uint8(buf[: j - i])
             if regions is None:
                 regions = np.empty((k, *probs.shape[-2:]), dtype=np.uint8)
             regions[i:j] = np.rint(np.clip(probs, 0.0, 1.0) * 255.0)
