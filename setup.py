@@ -12,6 +12,15 @@ import sys
 
 from setuptools import setup
 from setuptools.command.build_py import build_py
+from setuptools.dist import Distribution
+
+
+class PlatformDistribution(Distribution):
+    """The wheel holds machine code (the extension, numba's cache), so it is tagged for the
+    interpreter and platform that built it, not ``py3-none-any``."""
+
+    def has_ext_modules(self) -> bool:
+        return True
 
 
 class BuildPyWithKernels(build_py):
@@ -41,4 +50,4 @@ class BuildPyWithKernels(build_py):
             print(f"sandreg: no ahead-of-time kernels ({exc}); numba runs every job")
 
 
-setup(cmdclass={"build_py": BuildPyWithKernels})
+setup(cmdclass={"build_py": BuildPyWithKernels}, distclass=PlatformDistribution)

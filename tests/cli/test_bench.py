@@ -7,27 +7,18 @@ import sys
 import pytest
 
 
+def _sandreg(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    """``python -m sandreg ARGS`` in a fresh process, its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "sandreg", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
 def test_bench_planners_table_and_json(tmp_path) -> None:
     out = tmp_path / "b.json"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sandreg",
-            "bench",
-            "planners",
-            "--scenarios",
-            "simple",
-            "--queries",
-            "1",
-            "--seeds",
-            "2",
-            "--json",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    r = _sandreg(
+        *("bench", "planners", "--scenarios", "simple", "--queries", "1", "--seeds", "2"),
+        *("--json", str(out)),
     )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "samples/s" in r.stdout
@@ -54,19 +45,10 @@ def test_canonical_order() -> None:
 
 
 def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path) -> None:
-    import json
-    import subprocess
-    import sys
-
     from sandreg.bench.paper import SCHEMA, tasks, validate
 
     out = tmp_path / "bp"
-    r = subprocess.run(
-        [sys.executable, "-m", "sandreg", "bench", "paper", "--quick", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = _sandreg("bench", "paper", "--quick", "--out", str(out))
     assert r.returncode == 0, r.stderr[-2000:]
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
@@ -97,17 +79,9 @@ def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path) -> None:
 
 
 def test_bench_paper_refuses_a_file_as_out(tmp_path) -> None:
-    import subprocess
-    import sys
-
     f = tmp_path / "file"
     f.write_text("x")
-    r = subprocess.run(
-        [sys.executable, "-m", "sandreg", "bench", "paper", "--quick", "--out", str(f)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = _sandreg("bench", "paper", "--quick", "--out", str(f), timeout=120)
     assert r.returncode == 2 and "not a folder" in r.stderr and "Traceback" not in r.stderr
     assert f.read_text() == "x"
 
@@ -116,12 +90,7 @@ def test_bench_oracle_table_json_and_no_peer_beats_the_exact_lengths(tmp_path) -
     """On the bundled map: the table, the JSON, and grid peers never shorter than exact."""
     out = tmp_path / "o.json"
     args = ["bench", "oracle", "--maps", "complex", "--repeats", "1", "--json", str(out)]
-    r = subprocess.run(
-        [sys.executable, "-m", "sandreg", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = _sandreg(*args)
     assert r.returncode == 0, r.stderr
     assert "| complex | 256x256 | 237 | graph |" in r.stdout
     doc = json.loads(out.read_text())
@@ -133,37 +102,15 @@ def test_bench_oracle_table_json_and_no_peer_beats_the_exact_lengths(tmp_path) -
         assert peer["missing"] == 0
         assert peer["min_rel_error"] >= -1e-9  # a grid path is never shorter than exact
         assert 0.005 < peer["median_rel_error"] < 0.15
-    r = subprocess.run(
-        [sys.executable, "-m", "sandreg", "bench", "oracle", "--maps", "nowhere"],
-        capture_output=True,
-        text=True,
-    )
+    r = _sandreg("bench", "oracle", "--maps", "nowhere")
     assert r.returncode == 2 and "unknown map 'nowhere'" in r.stderr
 
 
 def test_bench_inference_times_every_setting_idle_and_busy(tmp_path) -> None:
     out = tmp_path / "i.json"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sandreg",
-            "bench",
-            "inference",
-            "--scenario",
-            "simple",
-            "--threads",
-            "1,2",
-            "--spin",
-            "both",
-            "--repeats",
-            "2",
-            "--json",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    r = _sandreg(
+        *("bench", "inference", "--scenario", "simple", "--threads", "1,2", "--spin", "both"),
+        *("--repeats", "2", "--json", str(out)),
     )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "busy / idle" in r.stdout and "sreg-compact.onnx" in r.stdout
