@@ -47,3 +47,30 @@ def test_an_os_error_is_exit_2_naming_the_file(tmp_path, capsys, monkeypatch) ->
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "No space left on device" in err[0]
     assert "o.json" in err[0]
+
+
+def test_sigterm_that_a_library_turned_into_a_plain_interrupt_still_exits_143(
+    monkeypatch, capsys
+) -> None:
+    """Ray's blocking calls catch the KeyboardInterrupt our SIGTERM handler raises and raise
+    a plain one: the command still ends as terminated (143), not as Ctrl-C (130)."""
+    import argparse
+
+    from sandreg.cli import main as cli
+
+    def swallowing(args: argparse.Namespace) -> int:
+        try:
+            cli._on_sigterm(15, None)
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt from None
+        return 0
+
+    def ctrl_c(args: argparse.Namespace) -> int:
+        raise KeyboardInterrupt
+
+    for run, code, word in ((swallowing, 143, "terminated"), (ctrl_c, 130, "interrupted")):
+        parser = argparse.ArgumentParser()
+        parser.set_defaults(_run=run, verbose=0, command="x")
+        monkeypatch.setattr(cli, "build_parser", lambda parser=parser: parser)
+        assert cli.main([]) == code
+        assert word in capsys.readouterr().err

@@ -79,7 +79,13 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+_sigterm_received: list[int] = []
+"""Set by :func:`_on_sigterm`: a library that catches the ``KeyboardInterrupt`` it raises and
+raises a plain one instead (Ray's blocking calls do) still ends the command with 143."""
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    _sigterm_received.append(signum)
     raise Terminated()
 
 
@@ -98,6 +104,7 @@ def _install_sigterm_handler() -> Any:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    _sigterm_received.clear()
     old = _install_sigterm_handler()
     try:
         return _main(argv)
@@ -127,10 +134,10 @@ def _main(argv: Sequence[str] | None) -> int:
     except SandregError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except Terminated:
-        print("terminated", file=sys.stderr)
-        return EXIT_TERMINATED
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, Terminated) or _sigterm_received:
+            print("terminated", file=sys.stderr)
+            return EXIT_TERMINATED
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader went away (| head): stop quietly
