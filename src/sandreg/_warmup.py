@@ -43,6 +43,9 @@ def compile_kernels() -> float:
     from sandreg.geometry.regions import RegionPaths
 
     RegionPaths(grid).path(~grid, goals[0], goals[1], exact_heuristic=True)
+    from sandreg.geometry.fields import geodesic_field
+
+    geodesic_field(grid, goals[0])  # the distance fields' kernel
     _oracle_kernels(occ, goals)
     return time.perf_counter() - t0
 

@@ -12,7 +12,13 @@ import numpy as np
 
 from sandreg import _json as strict_json
 from sandreg.cli.types import bounded, int_range, name_list, workers_int
-from sandreg.data.build import DEFAULT_SHARD_SIZE, export_cemp, generate_dataset, list_executors
+from sandreg.data.build import (
+    DEFAULT_SHARD_SIZE,
+    derive_fields,
+    export_cemp,
+    generate_dataset,
+    list_executors,
+)
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.sample import DEFAULT_BAND_PX
 from sandreg.data.store import Dataset
@@ -76,6 +82,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--band", type=BAND, default=DEFAULT_BAND_PX)
     c.add_argument("--shard-size", type=SHARD_SIZE, default=DEFAULT_SHARD_SIZE)
     c.set_defaults(_action=_import_cemp)
+
+    f = sub.add_parser(
+        "fields",
+        help="a copy of a dataset with the exact distance field from each sample's start",
+    )
+    f.add_argument("--data", required=True, metavar="DIR", help="the source dataset")
+    f.add_argument("--out", required=True, metavar="DIR", help="dataset folder (resumable)")
+    f.add_argument("--workers", type=workers_int, default=None)
+    f.add_argument("--shard-size", type=SHARD_SIZE, default=DEFAULT_SHARD_SIZE)
+    f.set_defaults(_action=_fields)
 
     s = sub.add_parser("show", help="a grid of inputs and labels (paper Fig. 6a/b)")
     s.add_argument("dir", metavar="DIR")
@@ -177,6 +193,29 @@ def _import_cemp(args: argparse.Namespace) -> int:
         args.split,
         args.out,
         band_px=args.band,
+        shard_size=args.shard_size,
+        workers=args.workers,
+    )
+    _report(ds)
+    return 0
+
+
+def _fields(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sandreg._atomic import check_writable_folder
+    from sandreg.errors import OptionError
+
+    src = Dataset.open(args.data)  # a missing or broken source: one line, exit 2
+    if Path(args.out).resolve() == src.root.resolve():
+        raise OptionError("--out: must not be the source dataset's folder")
+    check_writable_folder(args.out, "--out")
+    ds = _with_progress(
+        len(src),
+        "fields",
+        derive_fields,
+        args.data,
+        args.out,
         shard_size=args.shard_size,
         workers=args.workers,
     )

@@ -11,6 +11,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sandreg._atomic import signals_deferred
 from sandreg._killpoint import kill_point
 from sandreg.data._reaper import start_reaper
@@ -166,7 +168,28 @@ def _samples_of(
                 log.warning("%s", exc)
                 skipped.append({"case": case, "reason": str(exc)})
         return samples, skipped
+    if kind == "fields":
+        return _with_fields(Dataset.open(spec["source"]), first, count), []
     raise ValueError(f"unknown task kind {kind!r}")  # pragma: no cover
+
+
+def _with_fields(source: Dataset, first: int, count: int) -> list[Sample]:
+    """Samples ``first:first + count`` of ``source``, each with the exact distance field
+    from its start; the visibility graph is built once per map."""
+    import dataclasses
+
+    from sandreg.geometry.fields import geodesic_field
+    from sandreg.geometry.oracle import VisibilityGraph
+
+    out: list[Sample] = []
+    graph: VisibilityGraph | None = None
+    for k in range(first, first + count):
+        s = source[k]
+        if graph is None or not np.array_equal(graph.occupied, s.occupied):
+            graph = VisibilityGraph.build(s.occupied)
+        field = geodesic_field(s.occupied, s.start, graph=graph).astype(np.float32)
+        out.append(dataclasses.replace(s, distance_field=field))
+    return out
 
 
 def build_shard(task: Task) -> ShardResult:
@@ -263,6 +286,37 @@ def export_cemp(
     }
     spec = {"folder": str(split.folder), "size": int(size), "band_px": float(band_px)}
     return _build(Path(out), "cemp", params, spec, -1, n, shard_size, executor, workers, progress)
+
+
+FIELDS_VERSION = 1
+"""Bumped when :func:`sandreg.geometry.fields.geodesic_field` changes its output."""
+
+
+def derive_fields(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    shard_size: int = DEFAULT_SHARD_SIZE,
+    workers: int | None = None,
+    executor: str = "process",
+    progress: Callable[[int], None] | None = None,
+) -> Dataset:
+    """A copy of the dataset ``source`` in which every sample also holds the exact distance
+    field from its start (:func:`sandreg.geometry.fields.geodesic_field`), for training
+    distance-field models; resumable like :func:`generate_dataset`.  Sample k is the
+    source's sample k, so the splits (by map identity) are the source's."""
+    src = Dataset.open(source)
+    params = {
+        "fields_version": FIELDS_VERSION,
+        "n": len(src),
+        "shard_size": int(shard_size),
+        "source": {"dataset": str(src.root.resolve()), "checksum": src.checksum},
+    }
+    spec = {"source": str(src.root.resolve())}
+    seed = int(src.manifest.get("seed", -1))
+    return _build(
+        Path(out), "fields", params, spec, seed, len(src), shard_size, executor, workers, progress
+    )
 
 
 def _remove_temporaries(root: Path) -> None:

@@ -40,6 +40,10 @@ class Sample:
         scale: sample pixels per pixel of the source map (1 for generated samples).
         source_length: the exact length on the source map, in its pixels.
         reference_cost: an external planner's cost in source pixels (CEMP's RRT*), else NaN.
+        distance_field: ``(H, W)`` float32 or None: the exact shortest-path distance from ``start``
+            to every free pixel centre, inf at occupied and unjoined pixels
+            (:func:`sandreg.geometry.fields.geodesic_field`; datasets made by
+            ``sandreg data fields``, stored as float16).
     """
 
     occupied: NDArray[np.bool_]
@@ -55,6 +59,7 @@ class Sample:
     source_length: float = float("nan")
     reference_cost: float = float("nan")
     meta: dict[str, float] = field(default_factory=dict, repr=False)
+    distance_field: NDArray[np.float32] | None = field(default=None, repr=False)
 
     @property
     def euclidean(self) -> float:

@@ -24,6 +24,7 @@ with ``numpy.packbits``):
 | ``shape`` | int64 (2,) | ``(H, W)`` |
 | ``span`` | int64 (2,) | ``(first, count)``: the source positions this shard covers |
 | ``skipped`` | int64 (K,) | source cases skipped (CEMP cases whose goals are not connected) |
+| ``field`` | float16 (N, H, W) | optional: distances from ``start`` (``sandreg data fields``) |
 
 The manifest lists every shard with its sample range and SHA-256; readers check it.
 Shards are written atomically and depend only on (seed, parameters, shard index), so the same
@@ -107,7 +108,16 @@ def encode_shard(samples: Sequence[Sample]) -> dict[str, NDArray[Any]]:
         if s.occupied.shape != shape:
             raise ValueError("all samples of a shard must share one map size")
     offsets = np.cumsum([0] + [len(s.path) for s in samples]).astype(np.int64)
+    with_field = [s.distance_field is not None for s in samples]
+    if any(with_field) and not all(with_field):
+        raise ValueError("either every sample of a shard has a field or none has")
+    extra: dict[str, NDArray[Any]] = {}
+    if all(with_field):
+        extra["field"] = np.stack([np.asarray(s.distance_field) for s in samples]).astype(
+            np.float16
+        )
     return {
+        **extra,
         "occupied": np.packbits(np.stack([s.occupied for s in samples]), axis=-1),
         "region": np.packbits(np.stack([s.region for s in samples]), axis=-1),
         "start": np.stack([s.start for s in samples]).astype(np.float64),
@@ -208,6 +218,7 @@ class Shard:
             scale=float(a["scale"][k]),
             source_length=float(a["source_length"][k]),
             reference_cost=float(a["reference_cost"][k]),
+            distance_field=a["field"][k].astype(np.float32) if "field" in a else None,
         )
 
 

@@ -1,0 +1,106 @@
+"""Exact geodesic distance fields: the shortest collision-free path length from one goal to
+every free pixel centre of a map.
+
+The distances are the oracle's (:mod:`sandreg.geometry.oracle`): a shortest path bends
+only at convex obstacle corners, so the distance from the goal ``g`` to a point ``x`` is
+the minimum, over the *sources* (``g`` and every corner) that see ``x``, of the source's own
+exact distance from ``g`` plus the straight segment to ``x``.  The corners' distances come
+from one Dijkstra over the oracle's visibility graph; each pixel then takes its minimum
+with the exact integer sight test of :mod:`sandreg.geometry.segments`.  A real grid path's
+length (:func:`sandreg.geometry._gridjit.grid_distances`, 8 neighbours) bounds each pixel
+from above, so only the sources that could beat it are tested.
+
+The field is exact up to the fixed-point rounding of a goal that is not a pixel centre or
+corner (1/65536 px), like the oracle.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sandreg.errors import SandregError
+from sandreg.geometry.oracle import VisibilityGraph, _Clock, _csr, _threads
+from sandreg.geometry.segments import FIXED_SCALE, point_free, to_fixed
+
+
+class FieldError(SandregError):
+    """A distance field was asked from a point that is not free on the map."""
+
+
+def geodesic_field(
+    occupied: NDArray[np.bool_],
+    goal: ArrayLike,
+    *,
+    graph: VisibilityGraph | None = None,
+) -> NDArray[np.float64]:
+    """``(H, W)`` exact shortest-path distances (pixels) from ``goal`` ``(x, y)`` to every
+    free pixel centre; ``inf`` at occupied pixels and where the map does not join them.
+
+    Args:
+        occupied: ``(H, W)`` bool grid, True = occupied.
+        goal: the field's goal, a free point.
+        graph: the map's :class:`~sandreg.geometry.oracle.VisibilityGraph`, to reuse its
+            edges across the goals of one map (built here when None).
+    """
+    from sandreg.geometry._fieldjit import field_from_sources
+
+    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+    g = np.asarray(goal, dtype=np.float64).reshape(2)
+    if not point_free(occ, g):
+        raise FieldError(f"the goal {tuple(g.tolist())} is not a free point of the map")
+    vg = graph if graph is not None else VisibilityGraph.build(occ)
+    if vg.occupied.shape != occ.shape or not np.array_equal(vg.occupied, occ):
+        raise ValueError("graph was built for another map")
+    v = vg.n_corners
+    g_fx = to_fixed(g)
+    k = vg._k
+    edges = vg._edges(_Clock(None, None))
+    seen = k.query_edges(occ, vg.corners, vg.quadrant, g_fx, np.arange(v, dtype=np.int64))
+    src = np.concatenate([edges[:, 0], np.full(len(seen), v, dtype=np.int64)])
+    dst = np.concatenate([edges[:, 1], seen])
+    nodes = np.vstack([vg.corners.astype(np.float64), g[None, :]])
+    weights = np.hypot(*(nodes[dst] - nodes[src]).T)
+    indptr, indices, w = _csr(v + 1, src, dst, weights)
+    dist, _ = k.dijkstra(indptr, indices, w, v, np.arange(v, dtype=np.int64))
+    reached = np.flatnonzero(np.isfinite(dist[:v]))
+    order = reached[np.argsort(dist[reached], kind="stable")]
+    src_fx = np.vstack([g_fx[None, :], vg.corners[order] * FIXED_SCALE]).astype(np.int64)
+    src_d = np.concatenate([[0.0], dist[order]])
+    upper = _upper_bound(occ, g)
+    h, w = occ.shape
+    out = np.empty((h, w), dtype=np.float64)
+    winner = np.empty((h, w), dtype=np.int64)
+    bands = np.linspace(0, h, min(h, 4 * _threads()) + 1).astype(np.int64)
+
+    def run(b: int) -> None:
+        field_from_sources(occ, src_fx, src_d, upper, out, winner, int(bands[b]), int(bands[b + 1]))
+
+    if len(bands) <= 2 or _threads() == 1:
+        for b in range(len(bands) - 1):
+            run(b)
+    else:
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            list(pool.map(run, range(len(bands) - 1)))
+    return out
+
+
+def _upper_bound(occ: NDArray[np.bool_], g: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each pixel's 8-neighbour grid distance from a free pixel whose closed square holds
+    the goal, plus the straight step from the goal to that pixel's centre (it stays in the
+    square): a real path's length, so at least the exact distance."""
+    from sandreg.geometry._gridjit import grid_distances
+
+    h, w = occ.shape
+    cols = {math.floor(g[0])} | ({int(g[0]) - 1} if g[0] == int(g[0]) else set())
+    rows = {math.floor(g[1])} | ({int(g[1]) - 1} if g[1] == int(g[1]) else set())
+    best = np.full((h, w), np.inf)
+    for r in sorted(rows):
+        for c in sorted(cols):
+            if 0 <= r < h and 0 <= c < w and not occ[r, c]:
+                step = math.hypot(g[0] - c - 0.5, g[1] - r - 0.5)
+                best = np.minimum(best, grid_distances(~occ, r * w + c).reshape(h, w) + step)
+    return best

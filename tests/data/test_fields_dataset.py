@@ -1,0 +1,70 @@
+"""``sandreg data fields``: a dataset's copy with exact distance fields, resumable."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sandreg.data.build import derive_fields, generate_dataset
+from sandreg.data.generate import GeneratorConfig
+from sandreg.data.store import Dataset
+from sandreg.geometry.fields import geodesic_field
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    root = tmp_path_factory.mktemp("src") / "d"
+    config = GeneratorConfig(size=64, families=("rooms_doors", "maze", "blocks"))
+    generate_dataset(root, 9, seed=4, config=config, shard_size=4, workers=1)
+    return Dataset.open(root)
+
+
+def test_fields_are_the_exact_fields_of_each_samples_start(source, tmp_path) -> None:
+    ds = derive_fields(source.root, tmp_path / "f", shard_size=4, workers=1)
+    assert len(ds) == len(source)
+    assert np.array_equal(ds.split_codes(), source.split_codes())  # splits follow the maps
+    for k in (0, 4, 8):
+        a, b = source[k], ds[k]
+        assert np.array_equal(a.occupied, b.occupied) and np.array_equal(a.start, b.start)
+        assert b.distance_field is not None and b.distance_field.shape == a.occupied.shape
+        exact = geodesic_field(a.occupied, a.start)
+        fin = np.isfinite(exact)
+        assert np.array_equal(np.isfinite(b.distance_field), fin)
+        # float16 storage: within 2^-11 relative
+        np.testing.assert_allclose(b.distance_field[fin], exact[fin], rtol=2**-11, atol=1e-3)
+        # the start-to-goal length read off the field at the goal's pixel
+        gx, gy = (int(v) for v in a.goal)
+        assert b.distance_field[gy, gx] == pytest.approx(
+            geodesic_field(a.occupied, a.start)[gy, gx], rel=2**-11
+        )
+    assert source[0].distance_field is None
+
+
+def test_a_killed_run_resumes_to_the_same_bytes(source, tmp_path) -> None:
+    whole = derive_fields(source.root, tmp_path / "whole", shard_size=4, workers=1)
+    env = {**os.environ, "SANDREG_TEST_KILL_AT": "shard-recorded@1"}
+    cmd = [sys.executable, "-m", "sandreg", "data", "fields", "--data", str(source.root)]
+    cmd += ["--out", str(tmp_path / "cut"), "--shard-size", "4", "--workers", "1"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == -9, r.stderr[-2000:]
+    assert (tmp_path / "cut" / "shard-00000.npz").exists()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in ("shard-00000.npz", "shard-00001.npz", "shard-00002.npz"):
+        assert (tmp_path / "cut" / name).read_bytes() == (whole.root / name).read_bytes()
+
+
+def test_bad_input_is_one_line_and_leaves_nothing(source, tmp_path) -> None:
+    base = [sys.executable, "-m", "sandreg", "data", "fields"]
+    for args, word in [
+        (["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")], "nowhere"),
+        (["--data", str(source.root), "--out", str(source.root)], "--out"),
+    ]:
+        r = subprocess.run(base + args, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and word in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
