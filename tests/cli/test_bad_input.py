@@ -95,6 +95,9 @@ CASES: list[tuple[list[str], str]] = [
     ([*SREG, "--device", "bogus"], "bogus"),
     ([*PLAN, "--device", "cpu"], "--device"),
     ([*SREG, "--runtime", "bogus"], "--runtime"),
+    ([*SREG, "--runtime", "openvino", "--weights", "{badonnx}"], "bad.onnx"),
+    ([*SREG, "--runtime", "onnx", "--weights", "{badonnx}"], "bad.onnx"),
+    ([*SREG, "--runtime", "openvino", "--weights", "{badpt}"], "needs .onnx"),
     ([*SREG, "--max-samples", "0"], "--max-samples"),
     ([*SREG, "--max-samples", "-1"], "--max-samples"),
     ([*SREG, "--max-samples", "nan"], "--max-samples"),
@@ -264,6 +267,7 @@ CASES: list[tuple[list[str], str]] = [
     ([*EVAL, "--weights", "{badpt}"], "bad.pt"),
     ([*EVAL, "--weights", "{dir}"], "empty"),
     ([*EVAL, "--runtime", "onnx", "--weights", "{badpt}"], "bad.pt"),
+    ([*EVAL, "--runtime", "openvino", "--weights", "{badonnx}"], "bad.onnx"),
     ([*EVAL, "--split", "bogus"], "--split"),
     ([*EVAL, "--lengths", "bogus"], "--lengths"),
     (["evaluate", "--data", "{ds}", "--out", "{file}"], "notes.txt"),
@@ -369,6 +373,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     (root / "folder.png").mkdir()
     (root / "bad.png").write_text("not a picture")
     (root / "bad.pt").write_text("not a checkpoint")
+    (root / "bad.onnx").write_text("not a network")
     (root / "bools.json").write_text("[[true, false], [3, 4]]")
     Image.fromarray(np.full((16, 16), 255, np.uint8)).save(root / "map.png")
     ro = root / "ro"
@@ -383,6 +388,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "dirpng": str(root / "folder.png"),
         "badpng": str(root / "bad.png"),
         "badpt": str(root / "bad.pt"),
+        "badonnx": str(root / "bad.onnx"),
         "bools": str(root / "bools.json"),
         "ro": str(ro),
         "_root": str(root),

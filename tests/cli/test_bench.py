@@ -152,3 +152,19 @@ def test_bench_sreg_runs_region_and_regression_lengths_side_by_side() -> None:
     assert rows["refined-regression"]["timings"]["lengths"] == 0
     assert rows["raw"]["timings"]["lengths"] == 0
     assert "refined-regression" in format_table(doc) and "length" in format_table(doc)
+
+
+def test_bench_inference_names_a_missing_runtime(monkeypatch, capsys, tmp_path) -> None:
+    """Without OpenVINO: ``--runtime openvino`` is one line, exit 2; ``both`` runs the other."""
+    from sandreg.cli.main import main
+    from sandreg.models import runtime
+
+    monkeypatch.setattr(runtime, "openvino_available", lambda: False)
+    out = tmp_path / "i.json"
+    assert main(["bench", "inference", "--runtime", "openvino", "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "needs openvino" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    args = ["bench", "inference", "--scenario", "simple", "--threads", "1", "--repeats", "1"]
+    assert main([*args, "--no-busy", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["runtime"] for r in rows] == ["onnx"]

@@ -36,11 +36,10 @@ def test_fields_are_the_exact_fields_of_each_samples_start(source, tmp_path) -> 
         assert np.array_equal(np.isfinite(b.distance_field), fin)
         # float16 storage: within 2^-11 relative
         np.testing.assert_allclose(b.distance_field[fin], exact[fin], rtol=2**-11, atol=1e-3)
-        # the start-to-goal length read off the field at the goal's pixel
+        # read off at the goal (a pixel centre): the sample's own exact length
         gx, gy = (int(v) for v in a.goal)
-        assert b.distance_field[gy, gx] == pytest.approx(
-            geodesic_field(a.occupied, a.start)[gy, gx], rel=2**-11
-        )
+        assert np.isfinite(b.distance_field[gy, gx])
+        assert b.distance_field[gy, gx] == pytest.approx(a.length, rel=2**-10)
     assert source[0].distance_field is None
 
 

@@ -20,7 +20,7 @@ def _check(occ: np.ndarray, goal: np.ndarray, field: np.ndarray, rng, n: int = 1
     got = field[pick[:, 0], pick[:, 1]]
     joined = np.isfinite(exact)
     assert np.array_equal(np.isfinite(got), joined)
-    np.testing.assert_allclose(got[joined], exact[joined], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(got[joined], exact[joined], rtol=0, atol=1e-9)
     assert np.isinf(field[occ]).all()
 
 
@@ -62,3 +62,17 @@ def test_unjoined_pixels_are_inf_and_bad_goals_are_refused(rng) -> None:
     other = VisibilityGraph.build(np.zeros((30, 30), dtype=bool))
     with pytest.raises(ValueError, match="another map"):
         geodesic_field(occ, np.array([5.5, 5.5]), graph=other)
+
+
+def test_goals_off_the_fixed_point_grid_get_every_pixel(rng) -> None:
+    """Goals that 1/65536 px does not represent, on the row, column and diagonal of their
+    pixel: every free pixel is finite and equals the oracle, the goal's own pixel included
+    (the bound, the corners and the tests all measure from the rounded goal)."""
+    occ = np.zeros((32, 32), dtype=bool)
+    occ[20:24, 4:28] = True
+    for goal in (np.array([10.2, 5.5]), np.array([10.2, 10.2]), np.array([7.3, 29.71])):
+        field = geodesic_field(occ, goal)
+        assert np.isfinite(field[~occ]).all()
+        free = np.argwhere(~occ)
+        exact = shortest_paths(occ, np.vstack([goal, free[:, ::-1] + 0.5])).lengths[0, 1:]
+        np.testing.assert_allclose(field[free[:, 0], free[:, 1]], exact, rtol=0, atol=1e-9)

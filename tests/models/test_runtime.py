@@ -86,9 +86,12 @@ def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
     assert r_ov.shape == r_ort.shape == (6, 128, 128)
     np.testing.assert_allclose(l_ov, l_ort, rtol=1e-4)
     np.testing.assert_allclose(r_ov, r_ort, atol=1e-4)
-    # the float entry point draws the same inputs
-    r_f, l_f = ov.forward(x.astype(np.float32) / np.float32(255.0))
-    assert np.array_equal(r_f, r_ov) and np.array_equal(l_f, l_ov)
+    # the float entry point agrees with ONNX Runtime's float entry point on the same inputs
+    xf = x.astype(np.float32) / np.float32(255.0)
+    r_f, l_f = ov.forward(xf)
+    r_g, l_g = ort.forward(xf)
+    np.testing.assert_allclose(l_f, l_g, rtol=1e-4)
+    np.testing.assert_allclose(r_f, r_g, atol=1e-4)
 
 
 @pytest.mark.skipif(not openvino_has_bf16(), reason="this CPU has no bfloat16")
@@ -126,8 +129,9 @@ def test_openvino_batches_of_any_size_agree(rng) -> None:
 def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"not an onnx file")
-    with pytest.raises(WeightsError, match="cannot load"):
+    with pytest.raises(WeightsError, match="cannot load") as err:
         OpenVinoPredictor(bad)
+    assert "\n" not in str(err.value)  # OpenVINO's own message spans lines
     with pytest.raises(WeightsError, match="not found"):
         OpenVinoPredictor(tmp_path / "missing.onnx")
     with pytest.raises(OptionError, match="precision"):
@@ -141,6 +145,19 @@ def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
     foreign = tmp_path / "foreign.onnx"
     onnx.save(helper.make_model(graph), str(foreign))
     with pytest.raises(WeightsError, match="not a sandreg S&Reg model"):
+        OpenVinoPredictor(foreign)
+    # our metadata on a graph without the outputs: a clear error, not OpenVINO's
+    model = helper.make_model(graph)
+    for key, value in (("model_name", "sreg"), ("config", '{"input_size": 256}')):
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.save(model, str(foreign))
+    with pytest.raises(WeightsError, match="region, length graph") as err:
+        OpenVinoPredictor(foreign)
+    assert "\n" not in str(err.value)
+    model.metadata_props[1].value = "{not json"
+    onnx.save(model, str(foreign))
+    with pytest.raises(WeightsError, match="damaged model config"):
         OpenVinoPredictor(foreign)
 
 

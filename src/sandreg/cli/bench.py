@@ -142,7 +142,15 @@ def _inference(args: argparse.Namespace) -> int:
                 raise OptionError(f"--weights: {w} is not an .onnx file")
         weights = list(given)
     spin = {"no": [False], "yes": [True], "both": [False, True]}[args.spin]
-    runtimes = ["openvino", "onnx"] if args.runtime == "both" else [args.runtime]
+    from sandreg.models.runtime import onnxruntime_available, openvino_available
+
+    have = {"openvino": openvino_available(), "onnx": onnxruntime_available()}
+    runtimes = [r for r in ("openvino", "onnx") if args.runtime in (r, "both") and have[r]]
+    if args.runtime != "both" and not have[args.runtime]:
+        package = "onnxruntime" if args.runtime == "onnx" else "openvino"
+        raise OptionError(f"--runtime {args.runtime}: needs {package} (pip install {package})")
+    if not runtimes:
+        raise OptionError("--runtime both: neither openvino nor onnxruntime is installed")
     doc = bench_inference(
         weights,
         runtimes=runtimes,

@@ -10,8 +10,8 @@ with the exact integer sight test of :mod:`sandreg.geometry.segments`.  A real g
 length (:func:`sandreg.geometry._gridjit.grid_distances`, 8 neighbours) bounds each pixel
 from above, so only the sources that could beat it are tested.
 
-The field is exact up to the fixed-point rounding of a goal that is not a pixel centre or
-corner (1/65536 px), like the oracle.
+The goal is taken at the oracle's fixed-point resolution (1/65536 px; pixel centres and
+corners are exact), so the field equals the oracle's lengths from the same point.
 """
 
 from __future__ import annotations
@@ -49,14 +49,16 @@ def geodesic_field(
     from sandreg.geometry._fieldjit import field_from_sources
 
     occ = np.ascontiguousarray(occupied, dtype=np.bool_)
-    g = np.asarray(goal, dtype=np.float64).reshape(2)
+    # the goal as the exact tests see it (1/65536 px): the bound, the corners' distances and
+    # the pixels' tests must all measure from the same point
+    g_fx = to_fixed(np.asarray(goal, dtype=np.float64).reshape(2))
+    g = g_fx / FIXED_SCALE
     if not point_free(occ, g):
         raise FieldError(f"the goal {tuple(g.tolist())} is not a free point of the map")
     vg = graph if graph is not None else VisibilityGraph.build(occ)
     if vg.occupied.shape != occ.shape or not np.array_equal(vg.occupied, occ):
         raise ValueError("graph was built for another map")
     v = vg.n_corners
-    g_fx = to_fixed(g)
     k = vg._k
     edges = vg._edges(_Clock(None, None))
     seen = k.query_edges(occ, vg.corners, vg.quadrant, g_fx, np.arange(v, dtype=np.int64))

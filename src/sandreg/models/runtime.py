@@ -13,7 +13,9 @@
 * ``auto`` (default): on the CPU with the shipped weights or an ``.onnx`` file,
   ``openvino`` when it is installed and the CPU computes in bfloat16, else ``onnx`` when
   ONNX Runtime is installed (where OpenVINO would compute in float32, ONNX Runtime's int8 is
-  faster); otherwise ``torch``.
+  faster), else ``openvino``; otherwise ``torch``.  An ``.onnx`` file of your own runs in the
+  runtime chosen, whichever its precision (OpenVINO runs int8 QDQ graphs too; its bf16 then
+  applies to the layers left in float).
 """
 
 from __future__ import annotations
@@ -51,8 +53,18 @@ def _sreg_config(meta: dict[str, str], path: Path) -> dict[str, Any]:
     """The model config in an ONNX file's metadata, or a clear error if it is not ours."""
     if meta.get("model_name") != "sreg":
         raise WeightsError(f"{path} is not a sandreg S&Reg model (no sreg metadata)")
-    config: dict[str, Any] = json.loads(meta.get("config", "{}"))
+    try:
+        config = json.loads(meta.get("config", "{}"))
+    except ValueError:
+        config = None
+    if not isinstance(config, dict):
+        raise WeightsError(f"{path} has a damaged model config in its metadata")
     return config
+
+
+def _one_line(exc: BaseException) -> str:
+    """A library's error message on one line (OpenVINO's span several)."""
+    return " ".join(str(exc).split())[:300]
 
 
 def default_threads() -> int:
@@ -162,7 +174,7 @@ class OpenVinoPredictor(NetworkPairPredictor):
         try:
             model = core.read_model(str(p))
         except Exception as exc:  # openvino raises its own kinds on corrupt files
-            raise WeightsError(f"cannot load ONNX weights {p}: {exc}") from None
+            raise WeightsError(f"cannot load ONNX weights {p}: {_one_line(exc)}") from None
         meta = {  # the ONNX file's metadata, as the ONNX reader keeps it
             key: str(model.get_rt_info(["framework", key]).astype(str))
             for key in ONNX_METADATA
@@ -171,23 +183,25 @@ class OpenVinoPredictor(NetworkPairPredictor):
         self.meta = meta
         self.config = _sreg_config(meta, p)
         size = int(self.config.get("input_size", 256))
-        try:
-            model.reshape({"image": [-1, 3, size, size]})
-            ppp = PrePostProcessor(model)
-            ppp.input("image").tensor().set_element_type(ov.Type.u8)
-            ppp.input("image").preprocess().convert_element_type(ov.Type.f32).scale(255.0)
-            model = ppp.build()
-        except Exception as exc:
-            raise WeightsError(f"{p} does not take a (B, 3, {size}, {size}) image: {exc}") from None
         self.threads = int(threads) if threads else default_threads()
         config = {
             "INFERENCE_NUM_THREADS": self.threads,
             "PERFORMANCE_HINT": "LATENCY",
             "INFERENCE_PRECISION_HINT": precision,
         }
-        compiled = core.compile_model(model, "CPU", config)
+        try:
+            model.reshape({"image": [-1, 3, size, size]})
+            ppp = PrePostProcessor(model)
+            ppp.input("image").tensor().set_element_type(ov.Type.u8)
+            ppp.input("image").preprocess().convert_element_type(ov.Type.f32).scale(255.0)
+            compiled = core.compile_model(ppp.build(), "CPU", config)
+            self._outputs = (compiled.output("region"), compiled.output("length"))
+        except Exception as exc:
+            raise WeightsError(
+                f"{p} is not a (B, 3, {size}, {size}) image -> region, length graph: "
+                f"{_one_line(exc)}"
+            ) from None
         self.request = compiled.create_infer_request()
-        self._outputs = (compiled.output("region"), compiled.output("length"))
         super().__init__(size, batch_size, lengths)
         self.path = p
         self.precision = f"openvino {precision} ({meta.get('precision', '?')} graph)"
@@ -208,12 +222,16 @@ ONNX_METADATA = ("model_name", "config", "precision", "source", "source_sha256")
 
 
 def openvino_has_bf16(core: Any = None) -> bool:
-    """Whether OpenVINO computes in bfloat16 on this CPU."""
-    if core is None:
-        import openvino as ov
+    """Whether OpenVINO computes in bfloat16 on this CPU (False where OpenVINO is missing or
+    its CPU plugin cannot say)."""
+    try:
+        if core is None:
+            import openvino as ov
 
-        core = ov.Core()
-    return "BF16" in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+            core = ov.Core()
+        return "BF16" in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+    except Exception:  # no openvino, or a plugin that fails to load: not the fast path
+        return False
 
 
 def onnxruntime_available() -> bool:
@@ -239,7 +257,7 @@ def resolve_runtime(runtime: str, device: str, weights: str | os.PathLike[str] |
                 runtime = "openvino"
             elif onnxruntime_available():
                 runtime = "onnx"
-            elif suffix == "" and openvino_available():
+            elif openvino_available():
                 runtime = "openvino"
         if suffix == ".onnx" and runtime == "torch":
             runtime = "onnx"  # its own clear error below
