@@ -269,6 +269,7 @@ CASES: list[tuple[list[str], str]] = [
     ([*EVAL, "--runtime", "onnx", "--weights", "{badpt}"], "bad.pt"),
     ([*EVAL, "--runtime", "openvino", "--weights", "{badonnx}"], "bad.onnx"),
     ([*EVAL, "--split", "bogus"], "--split"),
+    (["evaluate", "--data", "{ds}", "--split", "all", "--out", "r"], "64x64"),
     ([*EVAL, "--lengths", "bogus"], "--lengths"),
     (["evaluate", "--data", "{ds}", "--out", "{file}"], "notes.txt"),
     (["evaluate", "--data", "{ds}", "--out", "{file}/r"], "notes.txt"),

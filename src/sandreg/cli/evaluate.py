@@ -103,6 +103,15 @@ def run(args: argparse.Namespace) -> int:
         ds = Dataset.open(args.data)
         idx = list(range(len(ds))) if args.split == "all" else list(ds.split(args.split))
         idx = idx[: args.max] if args.max else idx
+        size = predictor.input_size
+        shape = ds[idx[0]].occupied.shape if idx else (size, size)
+        if shape != (size, size):
+            from sandreg.errors import OptionError
+
+            raise OptionError(
+                f"--data: the network takes {size}x{size} px maps, {args.data} holds "
+                f"{shape[1]}x{shape[0]} px ones (sandreg data generate --size {size})"
+            )
         samples = (ds[i] for i in idx)
         source = {"data": str(args.data), "split": args.split, "data_checksum": ds.checksum}
     ev = evaluate_samples(predictor, samples, batch_size=args.batch_size, lengths=args.lengths)
