@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg.errors import SandregError
-from sandreg.geometry.oracle import VisibilityGraph, _Clock, _csr, _threads
+from sandreg.geometry.oracle import VisibilityGraph, _csr, _threads
 from sandreg.geometry.segments import FIXED_SCALE, point_free, to_fixed
 
 
@@ -60,7 +60,7 @@ def geodesic_field(
         raise ValueError("graph was built for another map")
     v = vg.n_corners
     k = vg._k
-    edges = vg._edges(_Clock(None, None))
+    edges = vg.edges()
     seen = k.query_edges(occ, vg.corners, vg.quadrant, g_fx, np.arange(v, dtype=np.int64))
     src = np.concatenate([edges[:, 0], np.full(len(seen), v, dtype=np.int64)])
     dst = np.concatenate([edges[:, 1], seen])
@@ -76,16 +76,17 @@ def geodesic_field(
     h, w = occ.shape
     out = np.empty((h, w), dtype=np.float64)
     winner = np.empty((h, w), dtype=np.int64)
-    bands = np.linspace(0, h, min(h, 4 * _threads()) + 1).astype(np.int64)
+    threads = _threads()
+    bands = np.linspace(0, h, min(h, 4 * threads) + 1).astype(np.int64)
 
     def run(b: int) -> None:
         field_from_sources(occ, src_fx, src_d, upper, out, winner, int(bands[b]), int(bands[b + 1]))
 
-    if len(bands) <= 2 or _threads() == 1:
+    if len(bands) <= 2 or threads == 1:
         for b in range(len(bands) - 1):
             run(b)
     else:
-        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
             list(pool.map(run, range(len(bands) - 1)))
     return out
 

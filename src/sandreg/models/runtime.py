@@ -49,6 +49,14 @@ def shipped_onnx_path(runtime: str = "onnx") -> Path:
     return Path(str(resources.files("sandreg.models") / "weights" / name))
 
 
+def _onnx_file(path: str | os.PathLike[str] | None, runtime: str) -> Path:
+    """``path``, or the shipped file ``runtime`` runs; a clear error when it is missing."""
+    p = Path(path) if path is not None else shipped_onnx_path(runtime)
+    if not p.is_file():
+        raise WeightsError(f"weights file not found: {p}")
+    return p
+
+
 def _sreg_config(meta: dict[str, str], path: Path) -> dict[str, Any]:
     """The model config in an ONNX file's metadata, or a clear error if it is not ours."""
     if meta.get("model_name") != "sreg":
@@ -101,9 +109,7 @@ class OnnxPredictor(NetworkPairPredictor):
     ) -> None:
         import onnxruntime as ort
 
-        p = Path(path) if path is not None else shipped_onnx_path()
-        if not p.is_file():
-            raise WeightsError(f"weights file not found: {p}")
+        p = _onnx_file(path, "onnx")
         opts = ort.SessionOptions()
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.intra_op_num_threads = int(threads) if threads else default_threads()
@@ -165,9 +171,7 @@ class OpenVinoPredictor(NetworkPairPredictor):
         if precision not in OPENVINO_PRECISIONS:
             choices = ", ".join(OPENVINO_PRECISIONS)
             raise OptionError(f"precision must be one of {choices}, got {precision!r}")
-        p = Path(path) if path is not None else shipped_onnx_path("openvino")
-        if not p.is_file():
-            raise WeightsError(f"weights file not found: {p}")
+        p = _onnx_file(path, "openvino")
         core = ov.Core()
         if precision == "auto":
             precision = "bf16" if openvino_has_bf16(core) else "f32"
