@@ -36,6 +36,22 @@ def cemp_root() -> Path:
     return require_shared(CEMP)
 
 
+@pytest.fixture(scope="session")
+def tiny_field_onnx(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small untrained distance-field network (seed 0) exported as sandreg exports one:
+    for tests of the machinery around a field network, not of its accuracy."""
+    import torch
+
+    from sandreg.models.checkpoint import save_checkpoint
+    from sandreg.models.export import export_onnx
+    from sandreg.models.field import FieldConfig, FieldNet
+
+    root = tmp_path_factory.mktemp("field")
+    torch.manual_seed(0)
+    save_checkpoint(root / "f.pt", FieldNet(FieldConfig(encoder_channels=(4, 8, 8, 8, 8))))
+    return export_onnx(root / "f.onnx", root / "f.pt", precision="fp32")
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -167,7 +167,10 @@ def evaluate_samples(
     def flush() -> None:
         nonlocal busy, geo_s
         t0 = time.perf_counter()
-        regions, lengths_px = predictor.predict_images([s.image() for s in batch])
+        if hasattr(predictor, "predict_samples"):  # a field predictor draws its own inputs
+            regions, lengths_px = predictor.predict_samples(batch)
+        else:
+            regions, lengths_px = predictor.predict_images([s.image() for s in batch])
         busy += time.perf_counter() - t0
         for s, reg, length in zip(batch, regions, lengths_px):
             hard = reg >= 0.5

@@ -9,7 +9,8 @@ need a folder the user cannot write run in one child process as an unprivileged 
 ``{ds}`` a valid dataset, ``{file}`` a text file, ``{dir}`` an empty folder, ``{missing}`` a
 path that does not exist, ``{png}`` a valid map, ``{dirpng}`` a folder named ``.png``,
 ``{badpng}`` text named ``.png``, ``{bools}`` a JSON goals file of true/false, ``{badpt}``
-text named ``.pt``, ``{ro}`` a folder nobody may write (only in ``UNWRITABLE``).
+text named ``.pt``, ``{shipped}`` the shipped weights, ``{sregonnx}`` the shipped float ONNX
+file, ``{ro}`` a folder nobody may write (only in ``UNWRITABLE``).
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from conftest import unprivileged
 from sandreg.cli.main import main
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
+from sandreg.models.checkpoint import shipped_weights_path
+from sandreg.models.runtime import shipped_onnx_path
 
 HUGE = str(2**80)
 PLAN = ["plan", "--scenario", "simple", "--planner", "oracle"]
@@ -246,6 +249,12 @@ CASES: list[tuple[list[str], str]] = [
     ([*TRAIN, "--max-train", "0"], "--max-train"),
     ([*TRAIN, "--max-val", "-1"], "--max-val"),
     ([*TRAIN, "--threads", "0"], "--threads"),
+    ([*TRAIN, "--init", "{missing}"], "--init"),
+    ([*TRAIN, "--init", "{badpt}"], "--init"),
+    ([*TRAIN, "--init", "{shipped}"], "--init"),  # a 256 px model for a 64 px run
+    ([*TRAIN, "--path-floor", "-0.1"], "--path-floor"),
+    ([*TRAIN, "--model", "field"], "sandreg data fields"),  # a dataset without fields
+    ([*TRAIN, "--model", "bogus"], "--model"),
     ([*TRAIN, "--threads", HUGE], "--threads"),
     ([*TRAIN, "--set", "bogus=1"], "bogus"),
     ([*TRAIN, "--set", "noequals"], "--set"),
@@ -269,6 +278,12 @@ CASES: list[tuple[list[str], str]] = [
     ([*EVAL, "--runtime", "onnx", "--weights", "{badpt}"], "bad.pt"),
     ([*EVAL, "--runtime", "openvino", "--weights", "{badonnx}"], "bad.onnx"),
     ([*EVAL, "--split", "bogus"], "--split"),
+    ([*EVAL, "--model", "field", "--weights", "{badonnx}"], "bad.onnx"),
+    ([*EVAL, "--model", "field", "--weights", "{sregonnx}"], "not a sandreg distance-field"),
+    (["bench", "sreg", "--field-weights", "{badonnx}"], "--field-weights"),
+    (["bench", "sreg", "--field", "--field-weights", "{sregonnx}"], "distance-field"),
+    (["bench", "paper", "--out", "p", "--field-weights", "{badonnx}"], "bad.onnx"),
+    (["plan", "--scenario", "simple", "--planner", "sreg-field", "--weights", "{badpt}"], "onnx"),
     (["evaluate", "--data", "{ds}", "--split", "all", "--out", "r"], "64x64"),
     ([*EVAL, "--lengths", "bogus"], "--lengths"),
     (["evaluate", "--data", "{ds}", "--out", "{file}"], "notes.txt"),
@@ -392,6 +407,8 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "badonnx": str(root / "bad.onnx"),
         "bools": str(root / "bools.json"),
         "ro": str(ro),
+        "shipped": str(shipped_weights_path()),
+        "sregonnx": str(shipped_onnx_path("openvino")),
         "_root": str(root),
     }
 

@@ -44,11 +44,13 @@ def test_canonical_order() -> None:
     assert canonical_order([]) == []
 
 
-def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path) -> None:
+def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path, tiny_field_onnx) -> None:
     from sandreg.bench.paper import SCHEMA, tasks, validate
 
     out = tmp_path / "bp"
-    r = _sandreg("bench", "paper", "--quick", "--out", str(out))
+    r = _sandreg(
+        "bench", "paper", "--quick", "--out", str(out), "--field-weights", str(tiny_field_onnx)
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
@@ -64,9 +66,14 @@ def test_bench_paper_quick_writes_every_output_to_its_schema(tmp_path) -> None:
     )
     doc = json.loads((out / "records.json").read_text())
     assert doc["schema"] == SCHEMA and validate(doc) == []
-    assert len(doc["records"]) == len(tasks(2, quick=True))
+    assert len(doc["records"]) == len(tasks(2, quick=True, names=doc["settings"]["algorithms"]))
     ok = [x for x in doc["records"] if x["scenario"] == "simple" and x["algorithm"] == "sreg"]
     assert ok and all(x["success"] and x["cost_ratio"] < 1.05 for x in ok)
+    # sreg-field ran its row with the given field network (untrained here: no cost bound)
+    assert "sreg-field" in doc["settings"]["algorithms"]
+    field = [x for x in doc["records"] if x["algorithm"] == "sreg-field"]
+    per_algorithm = len(doc["records"]) // len(doc["settings"]["algorithms"])
+    assert len(field) == per_algorithm and all(x["success"] for x in field)
     assert all(t > 0 for t in doc["network_load_s"])
     csv_rows = (out / "records.csv").read_text().splitlines()
     assert len(csv_rows) == len(doc["records"]) + 1
@@ -152,6 +159,21 @@ def test_bench_sreg_runs_region_and_regression_lengths_side_by_side() -> None:
     assert rows["refined-regression"]["timings"]["lengths"] == 0
     assert rows["raw"]["timings"]["lengths"] == 0
     assert "refined-regression" in format_table(doc) and "length" in format_table(doc)
+
+
+def test_bench_sreg_runs_sreg_field_beside_sreg(tiny_field_onnx) -> None:
+    from sandreg.bench.sreg import bench_sreg, format_table
+
+    doc = bench_sreg(
+        ["simple"], seeds=1, processes=False, field=True, field_weights=str(tiny_field_onnx)
+    )
+    rows = {r["variant"]: r for r in doc["rows"]}
+    assert list(rows) == ["refined", "refined-regression", "raw", "field"]
+    f = rows["field"]
+    assert f["success"] == f["runs"] == 1  # an untrained field: legs fall back, still a tour
+    assert f["timings"]["inference"] > 0 and f["timings"]["regions"] > 0
+    assert rows["refined"]["timings"]["regions"] == 0
+    assert "sreg-field's inference is" in format_table(doc)
 
 
 def test_bench_inference_names_a_missing_runtime(monkeypatch, capsys, tmp_path) -> None:

@@ -43,6 +43,18 @@ def test_fields_are_the_exact_fields_of_each_samples_start(source, tmp_path) -> 
     assert source[0].distance_field is None
 
 
+def test_the_first_n_samples_are_the_whole_runs_first_shards(source, tmp_path) -> None:
+    whole = derive_fields(source.root, tmp_path / "whole", shard_size=4, workers=1)
+    part = derive_fields(source.root, tmp_path / "part", n=8, shard_size=4, workers=1)
+    assert len(part) == 8 and part.manifest["params"]["n"] == 8
+    for name in ("shard-00000.npz", "shard-00001.npz"):
+        assert (part.root / name).read_bytes() == (whole.root / name).read_bytes()
+    assert np.array_equal(part.split_codes(), source.split_codes()[:8])
+    assert len(derive_fields(source.root, tmp_path / "all", n=100, workers=1)) == len(source)
+    with pytest.raises(ValueError, match="n must be"):
+        derive_fields(source.root, tmp_path / "none", n=0)
+
+
 def test_a_killed_run_resumes_to_the_same_bytes(source, tmp_path) -> None:
     whole = derive_fields(source.root, tmp_path / "whole", shard_size=4, workers=1)
     env = {**os.environ, "SANDREG_TEST_KILL_AT": "shard-recorded@1"}
@@ -62,6 +74,7 @@ def test_bad_input_is_one_line_and_leaves_nothing(source, tmp_path) -> None:
     for args, word in [
         (["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")], "nowhere"),
         (["--data", str(source.root), "--out", str(source.root)], "--out"),
+        (["--data", str(source.root), "--out", str(tmp_path / "o"), "--n", "0"], "--n"),
     ]:
         r = subprocess.run(base + args, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2 and word in r.stderr, r.stderr

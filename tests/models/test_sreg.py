@@ -81,6 +81,13 @@ def test_path_recall_term_is_the_uncovered_share_of_the_path() -> None:
     assert float(four.total) == pytest.approx(
         float(three.total) + 0.3 * math.log(recall + PATH_LOG_FLOOR)
     )
+    # path_floor: 0 is the plain log of the term (it pulls as 1 / L); negative is refused
+    bare = geometric_loss(
+        out, target, torch.tensor([0.8]), (1.0, 2.0, 0.5, 0.3), eps=0.0, path=path, path_floor=0
+    )
+    assert float(bare.total) == pytest.approx(float(three.total) + 0.3 * math.log(recall))
+    with pytest.raises(ValueError, match="path_floor"):
+        geometric_loss(out, target, torch.tensor([0.8]), (1, 1, 0.1, 0.5), path=path, path_floor=-1)
     # a region that covers the whole path has nothing left to recall
     sure = SRegOutput(torch.full_like(logits, 30.0), torch.ones_like(logits), torch.tensor([0.5]))
     assert float(path_recall_loss(sure.region, path)) == pytest.approx(0.0, abs=1e-6)

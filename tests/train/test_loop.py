@@ -177,3 +177,43 @@ def test_path_recall_weight_trains_on_the_exact_paths(tiny_data, tmp_path) -> No
     assert 0.0 < row["val_path"] < 1.0 and 0.0 < row["train_path"] < 1.0
     plain = train(_cfg(tiny_data, tmp_path / "q", 1), progress=False)
     assert plain["val_path"] == 0.0  # no mask, no term
+
+
+def test_init_starts_from_a_checkpoint_and_is_recorded(tiny_data, tmp_path) -> None:
+    """--init: the run's first step starts from the given weights, not the seed's; the
+    setting (and the path floor) is recorded and fixed on resume; another model's
+    checkpoint is refused in one line."""
+    import dataclasses
+
+    from sandreg.models.sreg import SRegNet
+
+    train(_cfg(tiny_data, tmp_path / "base", 1), progress=False)
+    base = str(tmp_path / "base" / "last.pt")
+    # zero epochs of change: a run whose learning rate is ~0 keeps the weights it starts from
+    cfg = dataclasses.replace(
+        _cfg(tiny_data, tmp_path / "ft", 1), init=base, lr=1e-12, path_floor=0.0
+    )
+    train(cfg, progress=False)
+    start = read_checkpoint(base)["state_dict"]
+    tuned = read_checkpoint(tmp_path / "ft" / "last.pt")
+    conv = next(k for k in start if k.endswith("weight") and start[k].ndim == 4)
+    assert torch.allclose(start[conv], tuned["state_dict"][conv], atol=1e-6)
+    fresh = SRegNet(dataclasses.replace(SRegNet().config, **TINY)).state_dict()[conv]
+    assert not torch.allclose(start[conv], fresh, atol=1e-3)  # the seed alone differs
+    assert tuned["train_config"]["init"] == base
+    assert tuned["train_config"]["path_floor"] == 0.0
+    for change, option in (({"init": None}, "--init"), ({"path_floor": 0.02}, "--path-floor")):
+        again = dataclasses.replace(cfg, epochs=2, **change)
+        with pytest.raises(TrainError, match=option):
+            train(again, resume=True, progress=False)
+    other = dataclasses.replace(
+        _cfg(tiny_data, tmp_path / "x", 1),
+        init=base,
+        model_overrides={**TINY, "head_hidden": 32},
+    )
+    with pytest.raises(TrainError, match=r"--init .*head_hidden 16 \(this run: 32\)"):
+        train(other, progress=False)
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    with pytest.raises(TrainError, match="--init"):
+        train(dataclasses.replace(cfg, out=str(tmp_path / "y"), init=str(broken)), progress=False)

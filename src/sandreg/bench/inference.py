@@ -49,12 +49,20 @@ class _Busy:
             self.proc.kill()
 
 
+def _policy_runs(predictor: Any) -> dict[str, int]:
+    """Batches run so far by each thread count of an OpenVINO predictor ({} otherwise)."""
+    policy = getattr(getattr(predictor, "graph", None), "policy", None)
+    if policy is None or len(policy.requests) < 2:
+        return {}
+    return {str(n): runs for (n, _), runs in zip(policy.requests, policy.runs)}
+
+
 def bench_inference(
     weights: Sequence[str | None] = (None,),
     *,
     runtimes: Sequence[str] = ("openvino", "onnx"),
     scenario: str = "complex",
-    threads: Sequence[int | None] = (None,),
+    threads: Sequence[int | None] = (None,),  # None: auto
     spin: Sequence[bool] = (False,),
     batch_size: int = 8,
     repeats: int = 5,
@@ -65,7 +73,6 @@ def bench_inference(
     from sandreg.models.runtime import (
         OnnxPredictor,
         OpenVinoPredictor,
-        default_threads,
         shipped_onnx_path,
     )
     from sandreg.scenarios import load_scenario
@@ -92,7 +99,7 @@ def bench_inference(
                             "runtime": runtime,
                             "precision": predictor.precision,
                             "weights": str(path),
-                            "threads": t or default_threads(),
+                            "threads": t if t else "auto",
                             "spin": s,
                             "predictor": predictor,
                         }
@@ -104,6 +111,7 @@ def bench_inference(
         ctx = _Busy() if load != "idle" else None
         if ctx is not None:
             ctx.__enter__()
+        before = [_policy_runs(st["predictor"]) for st in settings]
         try:
             for rep in range(repeats):
                 for k, st in enumerate(settings):
@@ -124,6 +132,9 @@ def bench_inference(
                 "ms_per_pair": [round(v, 4) for v in times[k]],
                 "region_lengths_median_ms_per_pair": float(np.median(geo[k])),
             }
+            runs = _policy_runs(st["predictor"])
+            if runs:  # how many batches each thread count ran (OpenVINO's adaptive policy)
+                st[load]["batches_by_threads"] = {n: runs[n] - before[k].get(n, 0) for n in runs}
     rows = []
     for st in settings:
         row = {k: v for k, v in st.items() if k != "predictor"}
@@ -172,4 +183,16 @@ def format_table(doc: dict[str, Any]) -> str:
                 f" {r['one core busy']['median_ms_per_pair']:.2f} | {r['busy_over_idle']:.2f}x |"
             )
         lines.append(line)
+    for r in doc["rows"]:
+        counts = {
+            load: r[load]["batches_by_threads"]
+            for load in ("idle", "one core busy")
+            if load in r and "batches_by_threads" in r[load]
+        }
+        if counts:
+            said = "; ".join(
+                f"{load}: " + ", ".join(f"{n} threads {c}" for n, c in by.items())
+                for load, by in counts.items()
+            )
+            lines.append(f"{r['precision']}, threads auto: batches run by {said}")
     return "\n".join(lines)

@@ -60,13 +60,15 @@ class Algorithm:
     label: str
     options: dict[str, Any]
     factory: Callable[..., MultiGoalPlanner]
-    needs_network: bool = False
+    network: str = ""
+    """The loaded predictor it plans with: ``sreg`` (the S&Reg network), ``field`` (the
+    distance-field network) or none."""
 
 
 def algorithms() -> list[Algorithm]:
     from sandreg.planners.baselines import AllPairsRRTStar, EuclideanRRTStar
     from sandreg.planners.sff import SpaceFillingForest
-    from sandreg.planners.sreg import SRegPlanner
+    from sandreg.planners.sreg import SRegFieldPlanner, SRegPlanner
 
     budget = {"max_samples": MAX_SAMPLES, "tour_method": "lkh"}
     return [
@@ -78,9 +80,16 @@ def algorithms() -> list[Algorithm]:
             "S&Reg (paper: regression lengths, raw legs)",
             {**budget, "k": K, "refine": False, "lengths": "regression"},
             SRegPlanner,
-            True,
+            "sreg",
         ),
-        Algorithm("sreg", "S&Reg (refined)", {**budget, "k": K}, SRegPlanner, True),
+        Algorithm("sreg", "S&Reg (refined)", {**budget, "k": K}, SRegPlanner, "sreg"),
+        Algorithm(
+            "sreg-field",
+            "S&Reg-field (a distance field per goal)",
+            {**budget, "k": K},
+            SRegFieldPlanner,
+            "field",
+        ),
     ]
 
 
@@ -100,15 +109,30 @@ def canonical_order(order: list[int]) -> list[int]:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(threads: int) -> None:
-    """Load the network once in this process (timed); other planners need nothing."""
-    from sandreg.models.runtime import load_predictor
+def _init_worker(threads: int, field: bool, field_weights: str | None) -> None:
+    """Load the networks once in this process (timed); other planners need nothing."""
+    from sandreg.models.runtime import OpenVinoFieldPredictor, load_predictor
 
     t0 = time.perf_counter()
     predictor = load_predictor(threads=threads)
     _WORKER["predictors"] = {"region": predictor, "regression": predictor.using("regression")}
     _WORKER["load_s"] = time.perf_counter() - t0
+    if field:
+        _WORKER["field"] = OpenVinoFieldPredictor(field_weights, threads=threads)
     _WORKER["pid"] = os.getpid()
+
+
+def field_network_available(field_weights: str | os.PathLike[str] | None) -> bool:
+    """Whether ``sreg-field`` can run: weights given, or a field network shipped."""
+    from sandreg.models.runtime import shipped_onnx_path
+
+    return field_weights is not None or shipped_onnx_path("field").is_file()
+
+
+def _names(doc: dict[str, Any]) -> list[str]:
+    """The algorithms a run holds records of, in the table's order."""
+    present = {r["algorithm"] for r in doc["records"]}
+    return [a.name for a in algorithms() if a.name in present]
 
 
 Task = tuple[str, str, int, int]  # (algorithm, scenario, goals, seed)
@@ -120,8 +144,10 @@ def _run(task: Task) -> dict[str, Any]:
     sc = load_scenario(scenario)
     goals = sc.goals[:m]
     options = dict(algo.options)
-    if algo.needs_network:  # the loaded network, its lengths as the algorithm asks
+    if algo.network == "sreg":  # the loaded network, its lengths as the algorithm asks
         options["predictor"] = _WORKER["predictors"][options.pop("lengths", "region")]
+    elif algo.network == "field":
+        options["predictor"] = _WORKER["field"]
     planner = algo.factory(**options)
     t0 = time.perf_counter()
     r = planner.plan(sc.map, goals, rng=np.random.default_rng(seed))
@@ -156,8 +182,9 @@ def _optimum(scenario: str, m: int) -> TourResult:
     return plan_tour(sc.map, sc.goals[:m], "oracle", tour_method="exact" if m <= 13 else "lkh")
 
 
-def tasks(runs: int, quick: bool) -> list[Task]:
-    names = [a.name for a in algorithms()]
+def tasks(runs: int, quick: bool, names: list[str] | None = None) -> list[Task]:
+    """Every run: ``names`` (default: every algorithm) on each scenario, and the sweep."""
+    names = names if names is not None else [a.name for a in algorithms()]
     sweep = (4, 8) if quick else SWEEP_GOALS
     out: list[Task] = []
     for scenario in SCENARIOS:
@@ -174,8 +201,11 @@ def run_paper(
     quick: bool = False,
     workers: int | None = None,
     progress: bool = True,
+    field_weights: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
-    """Run everything and write the folder ``out`` (replaced whole, atomically)."""
+    """Run everything and write the folder ``out`` (replaced whole, atomically);
+    ``field_weights``: the distance-field network ``sreg-field`` runs (default: the shipped
+    one; without either, ``sreg-field`` is left out)."""
     from concurrent.futures import ProcessPoolExecutor
 
     from tqdm import tqdm
@@ -183,7 +213,10 @@ def run_paper(
     runs = 2 if quick else runs
     workers = max(1, workers or len(os.sched_getaffinity(0)))
     threads = max(1, len(os.sched_getaffinity(0)) // workers)
-    todo = tasks(runs, quick)
+    with_field = field_network_available(field_weights)
+    names = [a.name for a in algorithms() if with_field or a.network != "field"]
+    todo = tasks(runs, quick, names)
+    fw = None if field_weights is None else str(field_weights)
     t0 = time.perf_counter()
     optima: dict[str, dict[str, Any]] = {}
     for scenario, m in sorted({(t[1], t[2]) for t in todo}):
@@ -198,7 +231,8 @@ def run_paper(
     loads: list[float] = []
     # the slowest runs first, so that the workers finish together
     todo.sort(key=lambda t: -(t[2] ** 2) * (3 if t[0] == "rrt-star" else 1))
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(threads,)) as pool:
+    init = (threads, with_field, fw)
+    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=init) as pool:
         loads = list(pool.map(_load_time, range(workers)))
         bar = tqdm(total=len(todo), desc="bench paper", unit="run", disable=not progress)
         for rec in pool.map(_run, todo, chunksize=1):
@@ -218,6 +252,7 @@ def run_paper(
             "threads_per_worker": threads,
             "max_samples": MAX_SAMPLES,
             "k": K,
+            "algorithms": names,
             "scenarios": list(SCENARIOS),
             "sweep": {"scenario": SWEEP_SCENARIO, "goals": [4, 8] if quick else list(SWEEP_GOALS)},
         },
@@ -321,7 +356,7 @@ def group(
 def summary_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     recs = doc["records"]
-    names = [a.name for a in algorithms()]
+    names = _names(doc)
     for scenario in doc["settings"]["scenarios"]:
         m = next(r["goals"] for r in recs if r["scenario"] == scenario)
         for name in names:
@@ -370,7 +405,7 @@ def summary_markdown(doc: dict[str, Any]) -> str:
         "| algorithm | scenario | order | runs |",
         "|---|---|---|---|",
     ]
-    names = [a.name for a in algorithms()]
+    names = _names(doc)
     for scenario in doc["settings"]["scenarios"]:
         m = next(r["goals"] for r in recs if r["scenario"] == scenario)
         best = doc["optima"][f"{scenario}/{m}"]["order"]
@@ -431,7 +466,7 @@ def _plots(
         save_bench_sweep,
     )
 
-    names = [a.name for a in algorithms()]
+    names = _names(doc)
     labels = {a.name: a.label for a in algorithms()}
     scen = doc["settings"]["scenarios"]
     recs = doc["records"]

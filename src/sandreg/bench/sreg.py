@@ -29,7 +29,7 @@ import numpy as np
 
 from sandreg.scenarios import load_scenario
 
-STAGES = ("render", "inference", "lengths", "tour", "paths", "refine", "total")
+STAGES = ("render", "inference", "regions", "lengths", "tour", "paths", "refine", "total")
 
 
 def many_goals_case(m: int = 50, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -65,20 +65,32 @@ def bench_sreg(
     seeds: int = 20,
     processes: bool = True,
     many_goals: int = 50,
+    field: bool = False,
+    field_weights: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
+    """``field``: also the ``sreg-field`` planner (variant ``field``, with
+    ``field_weights``, default the shipped field network), side by side."""
     from sandreg.planners import plan_tour
-    from sandreg.planners.sreg import SRegPlanner
+    from sandreg.planners.sreg import SRegFieldPlanner, SRegPlanner
 
     planner = SRegPlanner()
     load_s = planner.load()
     assert planner.predictor is not None
     regression = planner.predictor.using("regression")  # type: ignore[attr-defined]
-    variants = (
+    variants: list[tuple[str, SRegPlanner]] = [
         ("refined", planner),
         ("refined-regression", SRegPlanner(predictor=regression)),
         ("raw", SRegPlanner(predictor=regression, refine=False)),
-    )
+    ]
+    field_args: list[str] = []
+    if field:
+        fp = SRegFieldPlanner(field_weights)
+        fp.load()
+        variants.append(("field", fp))
+        field_args = ["--planner", "sreg-field"]
+        if field_weights is not None:
+            field_args += ["--weights", str(Path(field_weights).resolve())]
     runs: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios:
@@ -103,10 +115,12 @@ def bench_sreg(
                         "samples": r.samples,
                         "timings": {k: r.timings.get(k, 0.0) for k in STAGES},
                     }
-                    if processes and variant == "refined":
+                    if processes and variant in ("refined", "field"):
                         out = str(Path(tmp) / "o.json")
                         args = ["plan", "--scenario", name, "--seed", str(seed), "--json", out]
-                        run["process"] = _process(args, tmp)
+                        run["process"] = _process(
+                            args + (field_args if variant == "field" else []), tmp
+                        )
                     runs.append(run)
                 if progress:
                     progress(f"{name} seed {seed}")
@@ -118,16 +132,20 @@ def bench_sreg(
             Image.fromarray(np.where(occ, 0, 255).astype(np.uint8)).save(Path(tmp) / "m.png")
             spec = ";".join(f"{x},{y}" for x, y in goals)
             out = str(Path(tmp) / "many.json")
-            proc = _process(["plan", "--map", "m.png", "--goals", spec, "--json", out], tmp)
-            doc = json.loads(Path(out).read_text())
-            extra["many_goals"] = {
-                "goals": many_goals,
-                "pairs": many_goals * (many_goals - 1) // 2,
-                "success": doc["success"],
-                "timings": doc["timings"],
-                "fallback_legs": sum(1 for x in doc["leg_records"] if x["fallback"]),
-                **proc,
-            }
+            for key, more in (("many_goals", []), ("many_goals_field", field_args)):
+                if key == "many_goals_field" and not field:
+                    continue
+                args = ["plan", "--map", "m.png", "--goals", spec, "--json", out, *more]
+                proc = _process(args, tmp)
+                doc = json.loads(Path(out).read_text())
+                extra[key] = {
+                    "goals": many_goals,
+                    "pairs": many_goals * (many_goals - 1) // 2,
+                    "success": doc["success"],
+                    "timings": doc["timings"],
+                    "fallback_legs": sum(1 for x in doc["leg_records"] if x["fallback"]),
+                    **proc,
+                }
     return {
         "benchmark": "sreg",
         "settings": {"scenarios": scenarios, "seeds": seeds, "processes": processes},
@@ -158,7 +176,7 @@ def summarise(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     keys = sorted(
         {(r["scenario"], r["variant"]) for r in runs},
-        key=lambda k: (k[0], ("refined", "refined-regression", "raw").index(k[1])),
+        key=lambda k: (k[0], ("refined", "refined-regression", "raw", "field").index(k[1])),
     )
     for scenario, variant in keys:
         rs = [r for r in runs if r["scenario"] == scenario and r["variant"] == variant]
@@ -205,11 +223,22 @@ def format_table(doc: dict[str, Any]) -> str:
             + (f" {wall:7.2f}s" if wall is not None else f" {'-':>8s}")
         )
     lines.append("(stage timings in ms, medians over seeds; process = whole `sandreg plan` wall)")
-    mg = doc.get("many_goals")
-    if mg:
-        lines.append(
-            f"{mg['goals']} goals ({mg['pairs']} pairs) on a 256 px map: success {mg['success']}, "
-            f"process {mg['wall_s']:.2f} s wall, peak RSS {mg['peak_rss_mib']:.0f} MiB, "
-            f"inference {mg['timings']['inference']:.2f} s"
-        )
+    for key, who in (("many_goals", "sreg"), ("many_goals_field", "sreg-field")):
+        mg = doc.get(key)
+        if mg:
+            lines.append(
+                f"{who}: {mg['goals']} goals ({mg['pairs']} pairs) on a 256 px map: success "
+                f"{mg['success']}, process {mg['wall_s']:.2f} s wall, peak RSS "
+                f"{mg['peak_rss_mib']:.0f} MiB, inference {mg['timings']['inference']:.2f} s"
+            )
+    rows = {(r["scenario"], r["variant"]): r for r in doc["rows"]}
+    for (scenario, variant), r in rows.items():
+        base = rows.get((scenario, "refined"))
+        if variant == "field" and base and r["timings"]["inference"]:
+            ratio = base["timings"]["inference"] / r["timings"]["inference"]
+            lines.append(f"{scenario}: sreg-field's inference is {ratio:.1f}x faster than sreg's")
+    mg, mf = doc.get("many_goals"), doc.get("many_goals_field")
+    if mg and mf and mf["timings"]["inference"]:
+        ratio = mg["timings"]["inference"] / mf["timings"]["inference"]
+        lines.append(f"{mg['goals']} goals: sreg-field's inference is {ratio:.1f}x faster")
     return "\n".join(lines)

@@ -54,6 +54,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=50,
         help="goals of the memory case (0: skip)",
     )
+    sr.add_argument(
+        "--field",
+        action="store_true",
+        help="also the sreg-field planner (a distance field per goal), side by side",
+    )
+    sr.add_argument(
+        "--field-weights", default=None, metavar="FILE.onnx", help="its network (with --field)"
+    )
     sr.add_argument("--json", default="bench-sreg.json", metavar="OUT")
     sr.set_defaults(_action=_sreg)
     pp = sub.add_parser(
@@ -62,6 +70,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pp.add_argument("--runs", type=COUNT, default=20, help="runs per algorithm (20)")
     pp.add_argument("--out", default="bench-paper", metavar="DIR", help="output folder")
     pp.add_argument("--quick", action="store_true", help="2 runs, sweep of 4 and 8 goals")
+    pp.add_argument(
+        "--field-weights",
+        default=None,
+        metavar="FILE.onnx",
+        help="the distance-field network sreg-field runs (default: the shipped one; "
+        "without either, sreg-field is left out)",
+    )
     pp.add_argument(
         "--workers", type=workers_int, default=None, help="processes (default: the CPUs)"
     )
@@ -98,7 +113,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     inf.add_argument("--scenario", type=SCENARIOS, default="complex", help="its goals' pairs")
     inf.add_argument(
-        "--threads", type=_int_list, default=None, help="e.g. 1,2 (default: the usable cores)"
+        "--threads",
+        type=_int_list,
+        default=None,
+        help="e.g. auto,1,2 (default auto: the usable cores for ONNX Runtime; for OpenVINO "
+        "those and one, the faster chosen batch by batch)",
     )
     inf.add_argument(
         "--spin",
@@ -113,13 +132,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     inf.set_defaults(_action=_inference)
 
 
-def _int_list(text: str) -> list[int]:
+def _int_list(text: str) -> list[int | None]:
+    """``auto`` or thread counts from 1 to 256, comma-separated (``auto`` is None)."""
     try:
-        values = [int(v) for v in text.split(",")]
+        values = [None if v.strip() == "auto" else int(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if not values or not all(1 <= v <= 256 for v in values):
-        raise argparse.ArgumentTypeError(f"expected integers from 1 to 256, got {text!r}")
+    if not values or not all(v is None or 1 <= v <= 256 for v in values):
+        raise argparse.ArgumentTypeError(f"expected auto or integers from 1 to 256, got {text!r}")
     return values
 
 
@@ -191,11 +211,19 @@ def _sreg(args: argparse.Namespace) -> int:
         raise OptionError("--many-goals: 0 (skip) or at least 2")
     for name in names:
         load_scenario(name)  # an unknown name: one line, exit 2, before any work
+    if args.field_weights is not None:
+        if not args.field:
+            raise OptionError("--field-weights: give --field too")
+        from sandreg.models.runtime import OpenVinoFieldPredictor
+
+        OpenVinoFieldPredictor(args.field_weights)  # not a field network: one line, exit 2
     doc = bench_sreg(
         names,
         seeds=args.seeds,
         processes=not args.no_processes,
         many_goals=args.many_goals,
+        field=args.field,
+        field_weights=args.field_weights,
         progress=lambda s: print(f"  {s}", file=sys.stderr),
     )
     return _emit(format_table(doc), doc, args.json)
@@ -246,7 +274,17 @@ def _paper(args: argparse.Namespace) -> int:
     if not out.resolve().parent.is_dir():
         raise OutputError(f"--out {out}: folder {out.resolve().parent} does not exist")
     check_writable_folder(out, "--out")
-    doc = run_paper(out, runs=args.runs, quick=args.quick, workers=args.workers)
+    if args.field_weights is not None:
+        from sandreg.models.runtime import OpenVinoFieldPredictor
+
+        OpenVinoFieldPredictor(args.field_weights)  # not a field network: one line, exit 2
+    doc = run_paper(
+        out,
+        runs=args.runs,
+        quick=args.quick,
+        workers=args.workers,
+        field_weights=args.field_weights,
+    )
     print(summary_markdown(doc))
     print(f"wrote {out}/ (records.json, records.csv, summary.md, fig9-fig12 PNGs)")
     return 0

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from sandreg import _json as strict_json
-from sandreg.cli.types import bounded, int_range, name_list, workers_int
+from sandreg.cli.types import bounded, int_range, name_list, positive_int, workers_int
 from sandreg.data.build import (
     DEFAULT_SHARD_SIZE,
     derive_fields,
@@ -89,6 +89,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     f.add_argument("--data", required=True, metavar="DIR", help="the source dataset")
     f.add_argument("--out", required=True, metavar="DIR", help="dataset folder (resumable)")
+    f.add_argument(
+        "--n",
+        type=positive_int,
+        default=None,
+        help="only the source's first N samples (default: all; fields are costly)",
+    )
     f.add_argument("--workers", type=workers_int, default=None)
     f.add_argument("--shard-size", type=SHARD_SIZE, default=DEFAULT_SHARD_SIZE)
     f.set_defaults(_action=_fields)
@@ -211,11 +217,12 @@ def _fields(args: argparse.Namespace) -> int:
         raise OptionError("--out: must not be the source dataset's folder")
     check_writable_folder(args.out, "--out")
     ds = _with_progress(
-        len(src),
+        min(len(src), args.n or len(src)),
         "fields",
         derive_fields,
         args.data,
         args.out,
+        n=args.n,
         shard_size=args.shard_size,
         workers=args.workers,
     )

@@ -14,6 +14,13 @@ HELP = "evaluate the network on a dataset split or a CEMP split folder"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="checkpoint (default: the shipped weights)")
+    p.add_argument(
+        "--model",
+        choices=("sreg", "field"),
+        default="sreg",
+        help="sreg (default): the S&Reg network; field: the distance-field network (an "
+        "ONNX file, run in OpenVINO; --weights default: the shipped one)",
+    )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", metavar="DIR", help="a sandreg dataset folder")
     src.add_argument(
@@ -62,14 +69,21 @@ def run(args: argparse.Namespace) -> int:
     from sandreg.models.runtime import load_predictor, shipped_onnx_path
 
     check_writable_folder(args.out, "--out")  # before any work; nothing is made here
-    if args.runtime == "torch":
+    predictor: Any
+    if args.model == "field":
+        from sandreg.models.runtime import OpenVinoFieldPredictor
+
+        predictor = OpenVinoFieldPredictor(args.weights, batch_size=args.batch_size)
+        precision = predictor.precision
+        weights = args.weights or shipped_onnx_path("field")
+    elif args.runtime == "torch":
         from sandreg.models.checkpoint import load_model
         from sandreg.models.inference import Predictor
         from sandreg.models.runtime import check_device
 
         check_device(args.device)
         model = load_model(args.weights, device=args.device)
-        predictor: Any = Predictor(
+        predictor = Predictor(
             model, device=args.device, precision=args.precision, batch_size=args.batch_size
         )
         precision = predictor.precision

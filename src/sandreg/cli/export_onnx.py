@@ -20,12 +20,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sandreg._atomic import check_writable
+    from sandreg.errors import OptionError
     from sandreg.models.checkpoint import read_checkpoint
     from sandreg.models.export import export_onnx
 
     check_writable(args.out)
     if args.weights is not None:
-        read_checkpoint(args.weights)  # a missing or foreign file: one line, exit 2
+        doc = read_checkpoint(args.weights, None)  # a missing or foreign file: one line, exit 2
+        if doc["model_name"] == "field" and args.precision != "fp32":
+            raise OptionError(
+                f"--precision {args.precision}: a distance-field model exports in fp32 only"
+            )
     path = export_onnx(args.out, args.weights, precision=args.precision)
     print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB)")
     return 0

@@ -29,7 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     # The settings default to None here: a fresh run fills in TrainConfig's defaults, a
     # --resume the values recorded in last.pt (an option given that differs is refused).
-    p.add_argument("--preset", default=None, help="model size: compact (default) or paper")
+    p.add_argument(
+        "--model",
+        choices=("sreg", "field"),
+        default=None,
+        help="sreg (default): the S&Reg network; field: a distance field per goal (issue "
+        "13; needs datasets made by 'sandreg data fields')",
+    )
+    p.add_argument(
+        "--preset", default=None, help="model size: compact (default) or paper (sreg only)"
+    )
     p.add_argument("--epochs", type=int_range(1, 100_000), default=None, help="(default 15)")
     p.add_argument("--batch-size", type=int_range(1, 65_536), default=None, help="(default 16)")
     p.add_argument(
@@ -73,6 +82,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="validation samples per epoch (default 2000)",
     )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="CHECKPOINT",
+        help="start from this checkpoint's weights (a fresh optimizer and schedule), e.g. "
+        "src/sandreg/models/weights/sreg-compact.pt to fine-tune the shipped model",
+    )
+    p.add_argument(
+        "--path-floor",
+        type=bounded(float, "a number from 0 to 1", low=0.0, high=1.0),
+        default=None,
+        help="added to the path recall term inside its log (default 0.02; 0 pulls ever "
+        "harder towards covering the whole path, which widens the regions)",
+    )
     p.add_argument("--threads", type=workers_int, default=None, help="torch CPU threads")
     p.add_argument(
         "--resume",
@@ -92,9 +115,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import dataclasses
+    from pathlib import Path
 
     from sandreg._atomic import check_writable_folder
     from sandreg.data.store import Dataset
+    from sandreg.models.field import FIELD_PRESETS
     from sandreg.models.sreg import PRESETS
     from sandreg.train.loop import TrainConfig, recorded_config, train
 
@@ -102,12 +127,16 @@ def run(args: argparse.Namespace) -> int:
     out = check_writable_folder(args.out, "--out")
     if args.resume and not (out / "last.pt").is_file():
         raise OptionError(f"--resume: no checkpoint {out / 'last.pt'}")
-    overrides = _overrides(args.set)
+    if args.init is not None and not Path(args.init).is_file():
+        raise OptionError(f"--init: no checkpoint {args.init}")
     recorded = recorded_config(args.out) if args.resume else None
     base = TrainConfig.from_dict(recorded).to_dict() if recorded else {}
+    kind = args.model or base.get("model") or "sreg"
+    overrides = _overrides(args.set, kind)
     preset = args.preset or base.get("preset") or "compact"
     model = {**(base.get("model_overrides") or {}), **overrides}
-    size = dataclasses.replace(PRESETS.get(preset), **model).input_size
+    presets = FIELD_PRESETS if kind == "field" else PRESETS
+    size = dataclasses.replace(presets.get(preset), **model).input_size
     datasets = [(folder, Dataset.open(folder)) for folder in args.data]
     for folder, ds in datasets:
         shape = ds[0].occupied.shape if len(ds) else (size, size)
@@ -131,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
             "max_train",
             "max_val",
             "threads",
+            "init",
+            "path_floor",
+            "model",
         )
         if getattr(args, k) is not None
     }
@@ -146,16 +178,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overrides(items: list[str]) -> dict[str, Any]:
+def _overrides(items: list[str], kind: str = "sreg") -> dict[str, Any]:
     """``--set KEY=VALUE`` for model init arguments: a known key, a value of its type
     (integers >= 1, dropout in [0, 1), true/false for flags, [..] for channel lists)."""
     import dataclasses
     import json
 
+    from sandreg.models.field import FieldConfig
     from sandreg.models.sreg import SRegConfig
 
-    fields = {f.name: f for f in dataclasses.fields(SRegConfig)}
-    defaults = SRegConfig()
+    config_class: Any = FieldConfig if kind == "field" else SRegConfig
+    fields = {f.name: f for f in dataclasses.fields(config_class)}
+    defaults = config_class()
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")

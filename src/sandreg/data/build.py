@@ -296,26 +296,31 @@ def derive_fields(
     source: str | os.PathLike[str],
     out: str | os.PathLike[str],
     *,
+    n: int | None = None,
     shard_size: int = DEFAULT_SHARD_SIZE,
     workers: int | None = None,
     executor: str = "process",
     progress: Callable[[int], None] | None = None,
 ) -> Dataset:
-    """A copy of the dataset ``source`` in which every sample also holds the exact distance
-    field from its start (:func:`sandreg.geometry.fields.geodesic_field`), for training
-    distance-field models; resumable like :func:`generate_dataset`.  Sample k is the
-    source's sample k, so the splits (by map identity) are the source's."""
+    """A copy of the dataset ``source`` (its first ``n`` samples, default all) in which every
+    sample also holds the exact distance field from its start
+    (:func:`sandreg.geometry.fields.geodesic_field`), for training distance-field models;
+    resumable like :func:`generate_dataset`.  Sample k is the source's sample k, so the
+    splits (by map identity) are the source's."""
     src = Dataset.open(source)
+    if n is not None and n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    n = len(src) if n is None else min(int(n), len(src))
     params = {
         "fields_version": FIELDS_VERSION,
-        "n": len(src),
+        "n": n,
         "shard_size": int(shard_size),
         "source": {"dataset": str(src.root.resolve()), "checksum": src.checksum},
     }
     spec = {"source": str(src.root.resolve())}
     seed = int(src.manifest.get("seed", -1))
     return _build(
-        Path(out), "fields", params, spec, seed, len(src), shard_size, executor, workers, progress
+        Path(out), "fields", params, spec, seed, n, shard_size, executor, workers, progress
     )
 
 

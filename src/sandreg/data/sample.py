@@ -106,6 +106,17 @@ def render_input(
     return rgb
 
 
+def render_field_input(
+    occupied: NDArray[np.bool_], goal: NDArray[np.float64], radius: float = GOAL_RADIUS_PX
+) -> NDArray[np.uint8]:
+    """Draw the ``(2, H, W)`` input of a distance-field network
+    (:class:`sandreg.models.field.FieldNet`): channel 0 free space (255 free, 0 occupied),
+    channel 1 the goal's disc (255 inside)."""
+    free = np.where(occupied, 0, 255).astype(np.uint8)
+    disc = np.where(disc_mask(occupied.shape, np.asarray(goal, float), radius), 255, 0)
+    return np.stack([free, disc.astype(np.uint8)])
+
+
 def band_mask(shape: tuple[int, int], path: NDArray[np.float64], width: float) -> NDArray[np.bool_]:
     """Pixels whose centre lies within ``width / 2`` of the polyline ``path``."""
     x, y = _pixel_centres(shape)

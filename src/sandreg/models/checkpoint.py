@@ -25,7 +25,8 @@ import torch
 
 from sandreg._atomic import atomic_path
 from sandreg.errors import SandregError
-from sandreg.models.sreg import SRegConfig, SRegNet
+from sandreg.models.sreg import SRegNet
+from sandreg.registry import Registry
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,13 @@ SEAL_MAGIC = b"sandreg-sha256:"
 SEAL_LEN = len(SEAL_MAGIC) + 64
 _EOCD = b"PK\x05\x06"  # a zip archive's end-of-central-directory record: 22 bytes + comment
 _EOCD_LEN = 22
+
+
+MODELS: Registry[Any] = Registry("model")
+"""The networks a checkpoint may hold, by their ``model_name``; each class has a
+``config_class`` with ``from_dict``/``to_dict``."""
+MODELS.add("sreg", SRegNet)
+MODELS.add_lazy("field", "sandreg.models.field:FieldNet")
 
 
 class CheckpointError(SandregError):
@@ -118,7 +126,7 @@ def write_checkpoint_file(path: str | os.PathLike[str], doc: dict[str, Any]) -> 
     return seal_file(path)
 
 
-def checkpoint_doc(model: SRegNet, **extra: Any) -> dict[str, Any]:
+def checkpoint_doc(model: Any, **extra: Any) -> dict[str, Any]:
     return {
         "model_name": model.model_name,
         "config": model.config.to_dict(),
@@ -127,7 +135,7 @@ def checkpoint_doc(model: SRegNet, **extra: Any) -> dict[str, Any]:
     }
 
 
-def save_checkpoint(path: str | os.PathLike[str], model: SRegNet, **extra: Any) -> None:
+def save_checkpoint(path: str | os.PathLike[str], model: Any, **extra: Any) -> None:
     """Save ``model`` (name, config, state) and any ``extra`` entries, atomically and sealed."""
     with atomic_path(path, suffix=".pt") as tmp:
         write_checkpoint_file(tmp, checkpoint_doc(model, **extra))
@@ -149,8 +157,12 @@ def _check_unsealed(p: Path) -> None:
     log.warning("%s carries no checksum (written by an older sandreg); loading it unverified", p)
 
 
-def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The checkpoint's document after verifying its checksum (raises CheckpointError)."""
+def read_checkpoint(
+    path: str | os.PathLike[str], model_name: str | None = "sreg"
+) -> dict[str, Any]:
+    """The checkpoint's document after verifying its checksum (raises CheckpointError);
+    it must hold a ``model_name`` network (``sreg``: S&Reg, ``field``: a distance field;
+    None: any of :data:`MODELS`)."""
     p = Path(path)
     if not p.is_file():
         raise CheckpointError(f"weights file not found: {p}")
@@ -175,8 +187,10 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CheckpointError(
             f"cannot read weights {p}: not a readable PyTorch checkpoint ({first})"
         ) from None
-    if not isinstance(doc, dict) or doc.get("model_name") != SRegNet.model_name:
-        raise CheckpointError(f"{p} is not a sandreg S&Reg checkpoint")
+    names = MODELS.names() if model_name is None else [model_name]
+    if not isinstance(doc, dict) or doc.get("model_name") not in names:
+        what = {"sreg": "S&Reg", "field": "distance-field"}.get(model_name or "", "model")
+        raise CheckpointError(f"{p} is not a sandreg {what} checkpoint")
     for key in ("config", "state_dict"):
         if not isinstance(doc.get(key), dict):
             raise CheckpointError(f"checkpoint {p} is incomplete: it has no {key!r}")
@@ -215,21 +229,23 @@ def check_state_fits(
         )
 
 
-def model_config_of(doc: dict[str, Any], path: str | os.PathLike[str]) -> SRegConfig:
-    """The checkpoint's model configuration (raises a one-line CheckpointError)."""
+def model_config_of(doc: dict[str, Any], path: str | os.PathLike[str]) -> Any:
+    """The checkpoint's model configuration (an :class:`SRegConfig` for an S&Reg
+    checkpoint; raises a one-line CheckpointError)."""
     try:
-        return SRegConfig.from_dict(doc["config"])
+        return MODELS.get(doc["model_name"]).config_class.from_dict(doc["config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(
             f"checkpoint {path} has a broken model configuration ({type(exc).__name__}: {exc})"
         ) from None
 
 
-def model_from_checkpoint(doc: dict[str, Any], path: str | os.PathLike[str]) -> SRegNet:
-    """A model built from the checkpoint's configuration holding its weights (as float)."""
+def model_from_checkpoint(doc: dict[str, Any], path: str | os.PathLike[str]) -> Any:
+    """A model built from the checkpoint's configuration holding its weights (as float):
+    an :class:`SRegNet` for an S&Reg checkpoint."""
     config = model_config_of(doc, path)
     try:
-        model = SRegNet(config)
+        model = MODELS.get(doc["model_name"])(config)
     except (TypeError, ValueError, RuntimeError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
         raise CheckpointError(
@@ -244,10 +260,13 @@ def model_from_checkpoint(doc: dict[str, Any], path: str | os.PathLike[str]) -> 
     return model
 
 
-def load_model(path: str | os.PathLike[str] | None = None, *, device: str = "cpu") -> SRegNet:
-    """Load a model from a checkpoint (the shipped weights when ``path`` is None), in eval mode."""
+def load_model(
+    path: str | os.PathLike[str] | None = None, *, device: str = "cpu", model_name: str = "sreg"
+) -> Any:
+    """Load a ``model_name`` model from a checkpoint (the shipped weights when ``path`` is
+    None), in eval mode: an :class:`SRegNet` by default."""
     p = path if path is not None else shipped_weights_path()
-    model = model_from_checkpoint(read_checkpoint(p), p)
+    model = model_from_checkpoint(read_checkpoint(p, model_name), p)
     return model.to(device).eval()
 
 
@@ -255,7 +274,7 @@ def export_weights(
     src: str | os.PathLike[str], dst: str | os.PathLike[str], *, half: bool = True, **info: Any
 ) -> None:
     """Strip a training checkpoint to name, config and (fp16) weights for shipping (sealed)."""
-    doc = read_checkpoint(src)
+    doc = read_checkpoint(src, None)
     model_from_checkpoint(doc, src)  # refuse a checkpoint that does not fit its config
     state = {
         k: (v.half() if half and v.is_floating_point() else v) for k, v in doc["state_dict"].items()

@@ -74,6 +74,23 @@ class InnerResolution(torch.nn.Module):
         return region, m.reg_head(region)
 
 
+class FieldInner(torch.nn.Module):
+    """:class:`~sandreg.models.field.FieldNet`'s forward pass, stopped before the final
+    upsampling: the field ``(B, 1, R, R)`` at the network's own resolution, normalised by
+    the input's diagonal."""
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        m: Any = self.model
+        d = m.config.input_downsample
+        if d > 1:
+            x = F.avg_pool2d(x, d)
+        return F.softplus(m.head(m.decoder(m.encoder(x))))
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -86,6 +103,19 @@ def _export(model: SRegNet, example: torch.Tensor, buf: io.BytesIO) -> None:
         input_names=["image"],
         output_names=["region", "length"],
         dynamic_axes={"image": {0: "batch"}, "region": {0: "batch"}, "length": {0: "batch"}},
+        opset_version=OPSET,
+        dynamo=False,
+    )
+
+
+def _export_field(model: torch.nn.Module, example: torch.Tensor, buf: io.BytesIO) -> None:
+    torch.onnx.export(
+        FieldInner(model),
+        (example,),
+        buf,  # type: ignore[arg-type]  # a file object works too
+        input_names=["image"],
+        output_names=["field"],
+        dynamic_axes={"image": {0: "batch"}, "field": {0: "batch"}},
         opset_version=OPSET,
         dynamo=False,
     )
@@ -195,14 +225,21 @@ def export_onnx(
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
 
     src = Path(weights) if weights is not None else shipped_weights_path()
-    model = load_model(src).eval()
-    families = calibration_families(read_checkpoint(src))
+    doc = read_checkpoint(src, None)
+    kind = str(doc["model_name"])
+    if kind == "field" and precision != "fp32":
+        raise ValueError("a distance-field model exports in fp32 only (--precision fp32)")
+    model = load_model(src, model_name=kind).eval()
+    families = calibration_families(doc)
     size = model.config.input_size
-    example = torch.rand(2, 3, size, size)
+    example = torch.rand(2, model.config.in_channels, size, size)
     buf = io.BytesIO()
     with warnings.catch_warnings():  # the input-shape check traces as a constant: as meant
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        _export(model, example, buf)
+        if kind == "field":
+            _export_field(model, example, buf)
+        else:
+            _export(model, example, buf)
     proto = onnx.load_from_string(buf.getvalue())
     if precision == "int8":
         with tempfile.TemporaryDirectory() as tmp:

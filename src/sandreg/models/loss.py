@@ -58,6 +58,7 @@ def geometric_loss(
     alphas: tuple[float, ...] = DEFAULT_ALPHAS,
     eps: float = 1e-8,
     path: torch.Tensor | None = None,
+    path_floor: float = PATH_LOG_FLOOR,
 ) -> LossTerms:
     """``sum_i alpha_i * log(L_i)`` over BCE (Eq. 6), Dice (Eqs. 7-9), MSE (Eq. 10) and,
     beyond the paper, path recall (:func:`path_recall_loss`, as ``log(L + PATH_LOG_FLOOR)``).
@@ -70,6 +71,9 @@ def geometric_loss(
             recall's.
         path: ``(B, 1, H, W)`` the exact path's pixels in {0, 1}; needed when the fourth
             weight is not 0.
+        path_floor: added to the path recall term inside its logarithm
+            (:data:`PATH_LOG_FLOOR`; 0 lets the term pull ever harder as the region covers
+            more of the path, which widens the regions).
 
     BCE is the pixel mean rather than Eq. 6's sum: inside a logarithm the two differ by a
     constant, so their gradients are the same.
@@ -90,6 +94,8 @@ def geometric_loss(
         recall = path_recall_loss(prob, path.float())
     elif a4:
         raise ValueError("a path recall weight needs the path mask (path=...)")
+    if path_floor < 0:
+        raise ValueError(f"path_floor must be >= 0, got {path_floor}")
     if a4:
-        total = total + a4 * torch.log(recall + PATH_LOG_FLOOR)
+        total = total + a4 * torch.log(recall + (path_floor or eps))
     return LossTerms(total, bce, dice, mse, recall)

@@ -277,8 +277,7 @@ class NetworkPairPredictor:
         lengths = np.empty(k, dtype=np.float64)
         regions: NDArray[np.uint8] | None = None
         buf = np.empty((min(self.batch_size, max(k, 1)), 3, size, size), dtype=np.uint8)
-        render_s, infer_s, lengths_s = time.perf_counter() - t0, 0.0, 0.0
-        from_region = np.zeros(k, dtype=bool)
+        render_s, infer_s = time.perf_counter() - t0, 0.0
         for i, j in self._batches(k):
             t1 = time.perf_counter()
             for b in range(j - i):
@@ -294,25 +293,43 @@ class NetworkPairPredictor:
             infer_s += t3 - t2
         if regions is None:
             regions = np.empty((0, size, size), dtype=np.uint8)
-        region_frame = NetworkFrame.fit(occupancy.shape, regions.shape[-1])
-        held = NetRegions(region_frame, regions)
-        map_lengths = frame.lengths_to_map(at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1]))
-        if self.lengths == "region":  # all pairs at once: the goals they share are reused
-            t4 = time.perf_counter()
-            if occupancy.occupied.size <= FULL_RESOLUTION_PIXELS:
-                radius = GOAL_RADIUS_PX / frame.scale
-                geo = region_lengths(occupancy.occupied, held, pts, radius=max(radius, 1.0))
-            else:
-                geo = frame.lengths_to_map(region_lengths(renderer.occupied, regions, net_pts))
-            from_region = np.isfinite(geo)
-            map_lengths[from_region] = at_least_straight(geo, pts[:, 0], pts[:, 1])[from_region]
-            lengths_s = time.perf_counter() - t4
         timings = {"render": render_s, "inference": infer_s}
-        if self.lengths == "region":
-            timings["lengths"] = lengths_s
-        return PairPrediction(
-            lengths=map_lengths,
-            regions=held,
-            timings=timings,
-            from_region=from_region if self.lengths == "region" else None,
+        return finish_prediction(
+            occupancy, frame, renderer.occupied, pts, regions, lengths, self.lengths, timings
         )
+
+
+def finish_prediction(
+    occupancy: OccupancyMap,
+    frame: NetworkFrame,
+    net_occupied: NDArray[np.bool_],
+    pts: NDArray[np.float64],
+    regions: NDArray[np.uint8],
+    lengths: NDArray[np.float64],
+    source: str,
+    timings: dict[str, float],
+) -> PairPrediction:
+    """A :class:`PairPrediction` from network-frame regions ``(K, R, R)`` (uint8,
+    probability x 255) and lengths ``(K,)`` (network pixels): the lengths raised to the
+    straight line and, with ``source="region"``, replaced by those of real paths kept to
+    the regions (see :meth:`NetworkPairPredictor.predict_pairs`)."""
+    net_pts = frame.points_to_net(pts)
+    held = NetRegions(NetworkFrame.fit(occupancy.shape, regions.shape[-1]), regions)
+    map_lengths = frame.lengths_to_map(at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1]))
+    from_region = np.zeros(len(pts), dtype=bool)
+    if source == "region":  # all pairs at once: the goals they share are reused
+        t4 = time.perf_counter()
+        if occupancy.occupied.size <= FULL_RESOLUTION_PIXELS:
+            radius = GOAL_RADIUS_PX / frame.scale
+            geo = region_lengths(occupancy.occupied, held, pts, radius=max(radius, 1.0))
+        else:
+            geo = frame.lengths_to_map(region_lengths(net_occupied, regions, net_pts))
+        from_region = np.isfinite(geo)
+        map_lengths[from_region] = at_least_straight(geo, pts[:, 0], pts[:, 1])[from_region]
+        timings["lengths"] = time.perf_counter() - t4
+    return PairPrediction(
+        lengths=map_lengths,
+        regions=held,
+        timings=timings,
+        from_region=from_region if source == "region" else None,
+    )

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from importlib import resources
 from importlib.util import find_spec
 from pathlib import Path
@@ -31,10 +32,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg.errors import OptionError, SandregError
+from sandreg.models.field_pairs import BAND_PX, BAND_REL, FieldPairPredictor
 from sandreg.models.pairs import NetworkPairPredictor
 
 SHIPPED_ONNX = "sreg-compact.onnx"
 SHIPPED_FLOAT_ONNX = "sreg-compact-fp32.onnx"
+SHIPPED_FIELD_ONNX = "field-compact-fp32.onnx"
 RUNTIMES = ("auto", "openvino", "onnx", "torch")
 
 
@@ -44,23 +47,30 @@ class WeightsError(SandregError):
 
 def shipped_onnx_path(runtime: str = "onnx") -> Path:
     """The shipped ONNX file ``runtime`` runs: the int8 one for ``onnx``, the float one for
-    ``openvino``."""
-    name = SHIPPED_FLOAT_ONNX if runtime == "openvino" else SHIPPED_ONNX
+    ``openvino``, the distance-field model for ``field``."""
+    name = {"openvino": SHIPPED_FLOAT_ONNX, "field": SHIPPED_FIELD_ONNX}.get(runtime, SHIPPED_ONNX)
     return Path(str(resources.files("sandreg.models") / "weights" / name))
 
 
 def _onnx_file(path: str | os.PathLike[str] | None, runtime: str) -> Path:
     """``path``, or the shipped file ``runtime`` runs; a clear error when it is missing."""
     p = Path(path) if path is not None else shipped_onnx_path(runtime)
+    if path is None and runtime == "field" and not p.is_file():
+        raise WeightsError(
+            "no distance-field network is shipped: give one with --weights FILE.onnx "
+            "(sandreg train --model field, then sandreg export-onnx --precision fp32; "
+            "docs/MODEL.md)"
+        )
     if not p.is_file():
         raise WeightsError(f"weights file not found: {p}")
     return p
 
 
-def _sreg_config(meta: dict[str, str], path: Path) -> dict[str, Any]:
+def _sreg_config(meta: dict[str, str], path: Path, model_name: str = "sreg") -> dict[str, Any]:
     """The model config in an ONNX file's metadata, or a clear error if it is not ours."""
-    if meta.get("model_name") != "sreg":
-        raise WeightsError(f"{path} is not a sandreg S&Reg model (no sreg metadata)")
+    if meta.get("model_name") != model_name:
+        what = "distance-field" if model_name == "field" else "S&Reg"
+        raise WeightsError(f"{path} is not a sandreg {what} model (no {model_name} metadata)")
     try:
         config = json.loads(meta.get("config", "{}"))
     except ValueError:
@@ -147,7 +157,8 @@ class OpenVinoPredictor(NetworkPairPredictor):
         path: an ``.onnx`` file written by ``sandreg export-onnx`` (default: the shipped
             float one, ``sreg-compact-fp32.onnx``).
         batch_size: pairs per forward pass.
-        threads: inference threads (default: the cores this process may use).
+        threads: inference threads (default: the cores this process may use, and one: the
+            faster, batch by batch; :class:`ThreadPolicy`).
         precision: ``auto`` (bf16 where the CPU has it, else f32), ``bf16`` or ``f32``: what
             OpenVINO computes the float layers in.
         lengths: ``region`` (default) or ``regression``
@@ -165,13 +176,83 @@ class OpenVinoPredictor(NetworkPairPredictor):
         precision: str = "auto",
         lengths: str = "region",
     ) -> None:
+        c = _OpenVinoGraph(path, "openvino", ("region", "length"), threads, precision, batch_size)
+        self.meta, self.config, self.threads = c.meta, c.config, c.threads
+        self._outputs = c.outputs
+        self.graph = c
+        super().__init__(c.size, batch_size, lengths)
+        self.path = c.path
+        self.precision = c.precision
+
+    def forward_uint8(
+        self, x: NDArray[np.uint8]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        out = self.graph.infer(x)
+        region, length = (out[o] for o in self._outputs)
+        return region[:, 0].copy(), np.array(length, dtype=np.float32).reshape(-1)
+
+    def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        return self.forward_uint8(np.rint(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8))
+
+
+class OpenVinoFieldPredictor(FieldPairPredictor):
+    """A distance-field network (``sandreg export-onnx`` of a field checkpoint) in OpenVINO;
+    a pair predictor for the ``sreg-field`` planner (:mod:`sandreg.models.field_pairs`).
+
+    Args:
+        path: the ``.onnx`` file (default: the shipped ``field-compact-fp32.onnx``).
+        batch_size: goals per forward pass.
+        threads, precision: as :class:`OpenVinoPredictor`'s.
+        band_rel, band_px, lengths: as :class:`~sandreg.models.field_pairs.FieldPairPredictor`'s.
+    """
+
+    name = "field"
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str] | None = None,
+        *,
+        batch_size: int = 8,
+        threads: int | None = None,
+        precision: str = "auto",
+        band_rel: float = BAND_REL,
+        band_px: float = BAND_PX,
+        lengths: str = "region",
+    ) -> None:
+        c = _OpenVinoGraph(path, "field", ("field",), threads, precision, batch_size)
+        self.meta, self.config, self.threads = c.meta, c.config, c.threads
+        self._output = c.outputs[0]
+        self.graph = c
+        super().__init__(c.size, batch_size, band_rel=band_rel, band_px=band_px, lengths=lengths)
+        self.path = c.path
+        self.precision = c.precision
+
+    def forward_fields(self, x: NDArray[np.uint8]) -> NDArray[np.float32]:
+        out = self.graph.infer(x)
+        return np.array(out[self._output][:, 0], dtype=np.float32)
+
+
+class _OpenVinoGraph:
+    """An ONNX file of ``sandreg export-onnx`` compiled by OpenVINO for uint8 images
+    ``(B, C, S, S)`` (scaled by 1/255 inside the graph), with the named outputs; with
+    ``warm_batch``, each compiled copy runs one batch of that size at once."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str] | None,
+        runtime: str,
+        outputs: tuple[str, ...],
+        threads: int | None,
+        precision: str,
+        warm_batch: int = 0,
+    ) -> None:
         import openvino as ov
         from openvino.preprocess import PrePostProcessor
 
         if precision not in OPENVINO_PRECISIONS:
             choices = ", ".join(OPENVINO_PRECISIONS)
             raise OptionError(f"precision must be one of {choices}, got {precision!r}")
-        p = _onnx_file(path, "openvino")
+        p = _onnx_file(path, runtime)
         core = ov.Core()
         if precision == "auto":
             precision = "bf16" if openvino_has_bf16(core) else "f32"
@@ -185,40 +266,110 @@ class OpenVinoPredictor(NetworkPairPredictor):
             if model.has_rt_info(["framework", key])
         }
         self.meta = meta
-        self.config = _sreg_config(meta, p)
+        self.config = _sreg_config(meta, p, "field" if runtime == "field" else "sreg")
         size = int(self.config.get("input_size", 256))
+        channels = int(self.config.get("in_channels", 3))
         self.threads = int(threads) if threads else default_threads()
-        config = {
-            "INFERENCE_NUM_THREADS": self.threads,
-            "PERFORMANCE_HINT": "LATENCY",
-            "INFERENCE_PRECISION_HINT": precision,
-        }
+        # threads=None on several cores: a graph compiled for all of them and one for a single
+        # thread, the faster chosen batch by batch (ThreadPolicy); their outputs are the same
+        counts = [self.threads, 1] if threads is None and self.threads > 1 else [self.threads]
         try:
-            model.reshape({"image": [-1, 3, size, size]})
+            model.reshape({"image": [-1, channels, size, size]})
             ppp = PrePostProcessor(model)
             ppp.input("image").tensor().set_element_type(ov.Type.u8)
             ppp.input("image").preprocess().convert_element_type(ov.Type.f32).scale(255.0)
-            compiled = core.compile_model(ppp.build(), "CPU", config)
-            self._outputs = (compiled.output("region"), compiled.output("length"))
+            built = ppp.build()
+            compiled = [
+                core.compile_model(
+                    built,
+                    "CPU",
+                    {
+                        "INFERENCE_NUM_THREADS": n,
+                        "PERFORMANCE_HINT": "LATENCY",
+                        "INFERENCE_PRECISION_HINT": precision,
+                    },
+                )
+                for n in counts
+            ]
+            for c in compiled:  # each named output exists (else: not our graph)
+                for name in outputs:
+                    c.output(name)
+            self.outputs = outputs
         except Exception as exc:
             raise WeightsError(
-                f"{p} is not a (B, 3, {size}, {size}) image -> region, length graph: "
-                f"{_one_line(exc)}"
+                f"{p} is not a (B, {channels}, {size}, {size}) image -> {', '.join(outputs)} "
+                f"graph: {_one_line(exc)}"
             ) from None
-        self.request = compiled.create_infer_request()
-        super().__init__(size, batch_size, lengths)
+        requests = [(n, c.create_infer_request()) for n, c in zip(counts, compiled)]
+        if warm_batch > 0:
+            # a compiled copy's first batch takes about 4x a later one (measured: 8-9 ms a
+            # goal against 2.1 for the field network, batches of 8); pay it while loading
+            zeros = np.zeros((warm_batch, channels, size, size), np.uint8)
+            for _, request in requests:
+                request.infer({"image": zeros}, share_inputs=True)
+        self.policy = ThreadPolicy(requests)
+        self.warm_batch = int(warm_batch)
+        self.size = size
         self.path = p
         self.precision = f"openvino {precision} ({meta.get('precision', '?')} graph)"
 
-    def forward_uint8(
-        self, x: NDArray[np.uint8]
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        out = self.request.infer({"image": np.ascontiguousarray(x)}, share_inputs=True)
-        region, length = (out[o] for o in self._outputs)
-        return region[:, 0].copy(), np.array(length, dtype=np.float32).reshape(-1)
+    def infer(self, x: NDArray[np.uint8]) -> dict[str, NDArray[Any]]:
+        """The graph's outputs (by name) for the uint8 batch ``x``.  Only full batches (of
+        ``warm_batch``, when given) teach the thread policy: OpenVINO's first run of a new
+        batch shape takes 25-35 ms more (measured), which would mislead it."""
+        n = len(x)
+        full = n >= self.warm_batch
+        out = self.policy.infer({"image": np.ascontiguousarray(x)}, n, learn=full)
+        return {name: np.asarray(out[name]) for name in self.outputs}
 
-    def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        return self.forward_uint8(np.rint(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8))
+
+class ThreadPolicy:
+    """Runs each batch on one of several compiled copies of a graph (different thread
+    counts, the same outputs bit for bit: tested), choosing by the time per item measured.
+
+    Each copy is tried once, then the one with the lowest recent time per item (an
+    exponential average) runs, and every ``probe_every``-th batch runs another, so that a
+    change of load is seen.  Why: on this 2-core machine OpenVINO on 2 threads takes 3.1 ms a
+    pair idle but 5.2 ms while another process holds a core, where 1 thread takes 4.1 ms
+    (docs/MODEL.md, Inference); no fixed count is best in both cases.
+    """
+
+    def __init__(self, requests: list[tuple[int, Any]], probe_every: int = 16) -> None:
+        self.requests = requests
+        self.probe_every = int(probe_every)
+        self.per_item: list[float | None] = [None] * len(requests)
+        self.runs = [0] * len(requests)
+        self._batches = 0
+
+    def choose(self) -> int:
+        """The index of the copy the next batch runs on."""
+        for i, t in enumerate(self.per_item):
+            if t is None:
+                return i
+        known = [t for t in self.per_item if t is not None]
+        best = int(np.argmin(known))
+        if len(known) > 1 and self._batches % self.probe_every == self.probe_every - 1:
+            return (best + 1 + self._batches // self.probe_every % (len(known) - 1)) % len(known)
+        return best
+
+    def infer(self, inputs: dict[str, Any], items: int, *, learn: bool = True) -> Any:
+        """Run one batch of ``items`` on the chosen copy; with ``learn``, its time per item
+        updates the copy's average and the batch counts towards the next probe (a batch
+        that does not learn runs on the best copy known)."""
+        i = self.choose() if learn else self._best()
+        t0 = time.perf_counter()
+        out = self.requests[i][1].infer(inputs, share_inputs=True)
+        self.runs[i] += 1
+        if learn:
+            per = (time.perf_counter() - t0) / max(items, 1)
+            old = self.per_item[i]
+            self.per_item[i] = per if old is None else 0.5 * old + 0.5 * per
+            self._batches += 1
+        return out
+
+    def _best(self) -> int:
+        known = [(t, i) for i, t in enumerate(self.per_item) if t is not None]
+        return min(known)[1] if known else 0
 
 
 OPENVINO_PRECISIONS = ("auto", "bf16", "f32")

@@ -177,6 +177,7 @@ class SRegNet(nn.Module):
     """
 
     model_name = "sreg"
+    config_class = SRegConfig
 
     def __init__(self, config: SRegConfig | None = None) -> None:
         super().__init__()

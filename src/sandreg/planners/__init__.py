@@ -18,6 +18,7 @@ PLANNERS.add_lazy("all-pairs-rrt-star", "sandreg.planners.baselines:AllPairsRRTS
 PLANNERS.add_lazy("euclidean-rrt-star", "sandreg.planners.baselines:EuclideanRRTStar")
 PLANNERS.add_lazy("sff", "sandreg.planners.sff:SpaceFillingForest")
 PLANNERS.add_lazy("sreg", "sandreg.planners.sreg:SRegPlanner")
+PLANNERS.add_lazy("sreg-field", "sandreg.planners.sreg:SRegFieldPlanner")
 
 __all__ = [
     "PLANNERS",

@@ -27,8 +27,9 @@ regions guide the legs.
    a length far too short) is thus measured once and then avoided.
 
 Timings: ``load`` (the network, only when this call loaded it; not part of ``total``),
-``render``, ``inference``, ``lengths`` (region lengths, when the predictor measures them),
-``tour``, ``paths``, ``refine``, ``connect`` and ``total``.
+``render``, ``inference``, ``regions`` (a field predictor's bands, ``sreg-field``),
+``lengths`` (region lengths, when the predictor measures them), ``tour``, ``paths``,
+``refine``, ``connect`` and ``total``.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from sandreg.geometry.paths import grid_path, shorten_path
 from sandreg.geometry.regions import connect_region
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
+from sandreg.models.field_pairs import BAND_PX, BAND_REL
 from sandreg.planners.base import LegRecord, TourResult, assemble_tour
 from sandreg.planners.predictor import PairPredictor
 from sandreg.planners.rrt import RRT, Budget, PlanResult
@@ -274,7 +276,8 @@ class SRegPlanner:
         timings = {
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
-            **({"lengths": pred.timings["lengths"]} if "lengths" in pred.timings else {}),
+            # the predictor's other stages (a field predictor's "regions"; "lengths")
+            **{k: v for k, v in pred.timings.items() if k not in ("render", "inference")},
             "tour": tour_s + repair_s,
             "paths": t_end - t_paths - refine_s - repair_s - connect_s,
             "refine": refine_s,
@@ -458,3 +461,84 @@ def _dilate(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
     if not mask.any():
         return mask
     return ndimage.distance_transform_edt(~mask) <= radius
+
+
+class SRegFieldPlanner(SRegPlanner):
+    """``sreg`` with its pair predictions read off one learned distance field per goal
+    (issue 13; :mod:`sandreg.models.field_pairs`): M network passes instead of
+    M(M-1)/2.  The tour, region-guided legs, fallback, refinement and tour repair are
+    ``sreg``'s.
+
+    Args:
+        weights: the field network's ``.onnx`` file (default: the shipped one); it runs in
+            OpenVINO.
+        band_rel, band_px: the geodesic band's slack
+            (:class:`~sandreg.models.field_pairs.FieldPairPredictor`).
+        batch_size, threads, lengths, predictor and the rest: as :class:`SRegPlanner`'s.
+    """
+
+    name = "sreg-field"
+
+    def __init__(
+        self,
+        weights: str | os.PathLike[str] | None = None,
+        batch_size: int | None = None,
+        threads: int | None = None,
+        lengths: str = "region",
+        band_rel: float = BAND_REL,
+        band_px: float = BAND_PX,
+        predictor: PairPredictor | None = None,
+        k: float = 0.1,
+        max_samples: int = 2000,
+        step_size: float = 8.0,
+        goal_bias: float = 0.05,
+        threshold: float = 0.5,
+        refine: bool = True,
+        widen_px: float | None = None,
+        fallback_samples: int = 20000,
+        repair_rounds: int = 5,
+        connect_regions: bool = True,
+        tour_method: str = "lkh",
+    ) -> None:
+        if weights is not None and os.path.splitext(os.fspath(weights))[1].lower() != ".onnx":
+            raise ValueError(f"weights must be a field network's .onnx file, got {weights}")
+        if not (band_rel >= 0 and band_px >= 0 and math.isfinite(band_rel + band_px)):
+            raise ValueError(f"band_rel and band_px must be >= 0, got {band_rel}, {band_px}")
+        super().__init__(
+            None,
+            runtime="openvino",
+            batch_size=batch_size,
+            threads=threads,
+            lengths=lengths,
+            predictor=predictor,
+            k=k,
+            max_samples=max_samples,
+            step_size=step_size,
+            goal_bias=goal_bias,
+            threshold=threshold,
+            refine=refine,
+            widen_px=widen_px,
+            fallback_samples=fallback_samples,
+            repair_rounds=repair_rounds,
+            connect_regions=connect_regions,
+            tour_method=tour_method,
+        )
+        self.weights = weights
+        self.band_rel, self.band_px = float(band_rel), float(band_px)
+
+    def load(self) -> float:
+        with self._lock:
+            if self.predictor is not None:
+                return 0.0
+            from sandreg.models.runtime import OpenVinoFieldPredictor
+
+            t0 = time.perf_counter()
+            self.predictor = OpenVinoFieldPredictor(
+                self.weights,
+                batch_size=self.batch_size or 8,
+                threads=self.threads,
+                band_rel=self.band_rel,
+                band_px=self.band_px,
+                lengths=self.lengths,
+            )
+            return time.perf_counter() - t0

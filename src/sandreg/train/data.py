@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -47,6 +48,29 @@ def path_pixels(points: NDArray[np.float64], height: int, width: int) -> NDArray
     return mask
 
 
+def _gather(
+    parts: Sequence[tuple[Dataset, NDArray[np.int64]]], names: Sequence[str]
+) -> dict[str, NDArray[Any]]:
+    """The named per-sample arrays of the samples ``idx`` of each dataset, concatenated, and
+    ``index``: each sample's index in its own dataset."""
+    got: dict[str, list[NDArray[Any]]] = {n: [] for n in (*names, "index")}
+    for ds, idx in parts:
+        a = ds.arrays(list(names))
+        for n in names:
+            got[n].append(a[n][idx])
+        got["index"].append(np.asarray(idx))
+    return {n: np.concatenate(v) for n, v in got.items()}
+
+
+def _symmetry(key: tuple[int, int, int], *arrays: NDArray[np.float32]) -> list[NDArray[Any]]:
+    """``(C, H, W)`` arrays under one of the 8 symmetries of the square, drawn from ``key``
+    (seed, epoch, index), the same one for every array."""
+    g = np.random.default_rng(list(key))
+    rot, flip = int(g.integers(4)), bool(g.integers(2))
+    out = [np.rot90(a, rot, axes=(1, 2)) for a in arrays]
+    return [a[:, :, ::-1] for a in out] if flip else out
+
+
 class PairTensors(torch.utils.data.Dataset):
     """Samples from one or more datasets (and index subsets) as network tensors.
 
@@ -66,21 +90,10 @@ class PairTensors(torch.utils.data.Dataset):
         seed: int = 0,
         paths: bool = False,
     ) -> None:
-        occ, reg, start, goal, length, origin = [], [], [], [], [], []
-        for ds, idx in parts:
-            a = ds.arrays(["occupied", "region", "start", "goal", "length", "case"])
-            occ.append(a["occupied"][idx])
-            reg.append(a["region"][idx])
-            start.append(a["start"][idx])
-            goal.append(a["goal"][idx])
-            length.append(a["length"][idx])
-            origin.append(np.asarray(idx))
-        self.occupied = np.concatenate(occ)
-        self.region = np.concatenate(reg)
-        self.start = np.concatenate(start)
-        self.goal = np.concatenate(goal)
-        self.length = np.concatenate(length)
-        self.source_index = np.concatenate(origin)
+        a = _gather(parts, ("occupied", "region", "start", "goal", "length"))
+        self.occupied, self.region = a["occupied"], a["region"]
+        self.start, self.goal, self.length = a["start"], a["goal"], a["length"]
+        self.source_index = a["index"]
         self.paths = paths
         if paths:
             pts, offs = [], [np.zeros(1, np.int64)]
@@ -129,14 +142,64 @@ class PairTensors(torch.utils.data.Dataset):
             pts = self.path_points[self.path_offsets[k] : self.path_offsets[k + 1]]
             region = np.stack([region[0], path_pixels(pts, self.height, self.width)])
         if self.augment:
-            g = np.random.default_rng([self.seed, self.epoch, int(k)])
-            rot, flip = int(g.integers(4)), bool(g.integers(2))
-            img, region = np.rot90(img, rot, axes=(1, 2)), np.rot90(region, rot, axes=(1, 2))
-            if flip:
-                img, region = img[:, :, ::-1], region[:, :, ::-1]
+            img, region = _symmetry((self.seed, self.epoch, int(k)), img, region)
         return (
             torch.from_numpy(np.ascontiguousarray(img)),
             torch.from_numpy(np.ascontiguousarray(region)),
             torch.tensor(self.length[k] / self.diagonal, dtype=torch.float32),
+            int(k),
+        )
+
+
+class FieldTensors(torch.utils.data.Dataset):
+    """Samples with distance fields (``sandreg data fields``) as field-network tensors.
+
+    Items are ``(image (2, H, W) float in [0, 1], target (1, H, W) float, 0, index)``: the
+    image is :func:`sandreg.data.sample.render_field_input` of the sample's start, the
+    target its exact distance field divided by the map's diagonal (``inf`` where the start
+    does not reach).  ``augment`` flips/rotates like :class:`PairTensors`.
+    """
+
+    def __init__(
+        self,
+        parts: Sequence[tuple[Dataset, NDArray[np.int64]]],
+        *,
+        augment: bool = False,
+        seed: int = 0,
+    ) -> None:
+        for ds, _ in parts:
+            if "field" not in ds.shard(0).a:
+                raise ValueError(
+                    f"dataset {ds.root} has no distance fields (make them with "
+                    "'sandreg data fields')"
+                )
+        a = _gather(parts, ("occupied", "field", "start"))
+        self.occupied, self.field, self.start = a["occupied"], a["field"], a["start"]
+        self.source_index = a["index"]
+        self.width = self.occupied.shape[-1] * 8
+        self.height = self.occupied.shape[1]
+        self.diagonal = float(np.hypot(self.width, self.height))
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+    def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+        from sandreg.data.sample import render_field_input
+
+        occ = np.unpackbits(self.occupied[k], axis=-1, count=self.width).astype(bool)
+        img = render_field_input(occ, self.start[k]).astype(np.float32) / np.float32(255.0)
+        target = (self.field[k].astype(np.float32) / np.float32(self.diagonal))[None]
+        if self.augment:
+            img, target = _symmetry((self.seed, self.epoch, int(k)), img, target)
+        return (
+            torch.from_numpy(np.ascontiguousarray(img)),
+            torch.from_numpy(np.ascontiguousarray(target)),
+            torch.zeros((), dtype=torch.float32),
             int(k),
         )

@@ -35,19 +35,24 @@ import torch.distributed as dist
 from sandreg.data.store import Dataset
 from sandreg.errors import SandregError
 from sandreg.models.checkpoint import (
+    MODELS,
+    CheckpointError,
     check_state_fits,
     checkpoint_doc,
     model_config_of,
     read_checkpoint,
     write_checkpoint_file,
 )
-from sandreg.models.loss import DEFAULT_ALPHAS, geometric_loss
-from sandreg.models.sreg import SRegNet, preset
+from sandreg.models.loss import DEFAULT_ALPHAS, PATH_LOG_FLOOR, geometric_loss
+from sandreg.models.sreg import preset
 from sandreg.train.commit import commit, recover
-from sandreg.train.data import PairTensors
+from sandreg.train.data import FieldTensors, PairTensors
 from sandreg.train.precision import autocast, resolve_precision
 
 log = logging.getLogger(__name__)
+
+TRAINABLE = ("sreg", "field")
+"""The networks ``sandreg train --model`` trains."""
 
 
 class TrainError(SandregError):
@@ -73,6 +78,12 @@ class TrainConfig:
     max_val: int | None = 2000
     threads: int | None = None
     model_overrides: dict[str, Any] = field(default_factory=dict)
+    init: str | None = None
+    """A checkpoint whose weights the run starts from (fine-tuning), else random weights."""
+    path_floor: float = PATH_LOG_FLOOR
+    model: str = "sreg"
+    """Which network: ``sreg`` (S&Reg, regions and lengths of goal pairs) or ``field``
+    (a distance field per goal, :mod:`sandreg.models.field`; needs datasets with fields)."""
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -108,6 +119,9 @@ FIXED_ON_RESUME = {
     "augment": "--no-augment",
     "max_train": "--max-train",
     "max_val": "--max-val",
+    "init": "--init",
+    "path_floor": "--path-floor",
+    "model": "--model",
 }
 
 
@@ -117,7 +131,7 @@ def recorded_config(out: str | os.PathLike[str]) -> dict[str, Any] | None:
     last = Path(out) / "last.pt"
     if not last.is_file():
         return None
-    recorded = read_checkpoint(last).get("train_config")
+    recorded = read_checkpoint(last, None).get("train_config")
     return dict(recorded) if isinstance(recorded, dict) else None
 
 
@@ -140,6 +154,22 @@ def _check_settings(cfg: TrainConfig, recorded: dict[str, Any], last: Path) -> N
             f"--resume: {', '.join(changed)} differs from the run in {last}; resume with "
             "the recorded value (or leave the option out), or train into a new --out"
         )
+
+
+def _read_init(path: str, model_cfg: Any, cfg_model: str) -> dict[str, Any]:
+    """The weights in ``path`` (``--init``) for a model of ``model_cfg``, refusing in one
+    line a file that is not a checkpoint or holds another model."""
+    try:
+        doc = read_checkpoint(path, cfg_model)
+        recorded = model_config_of(doc, path)
+    except CheckpointError as exc:
+        raise TrainError(f"--init: {exc}") from None
+    if recorded != model_cfg:
+        was, now = recorded.to_dict(), model_cfg.to_dict()
+        diff = ", ".join(f"{k} {was[k]} (this run: {now[k]})" for k in now if now[k] != was[k])
+        raise TrainError(f"--init {path}: the checkpoint is another model: {diff}")
+    state: dict[str, Any] = doc["state_dict"]
+    return state
 
 
 def _metric_rows(path: Path, upto: int) -> list[dict[str, Any]]:
@@ -174,8 +204,9 @@ def _subset(idx: np.ndarray, cap: int | None, seed: int) -> np.ndarray:
     return np.sort(rng.choice(idx, size=cap, replace=False))
 
 
-def build_datasets(cfg: TrainConfig) -> tuple[PairTensors, PairTensors, list[str]]:
-    """Train and validation tensors from the splits of every dataset folder."""
+def build_datasets(cfg: TrainConfig) -> tuple[Any, Any, list[str]]:
+    """Train and validation tensors from the splits of every dataset folder
+    (:class:`PairTensors` for S&Reg, :class:`FieldTensors` for a field model)."""
     dsets = [Dataset.open(d) for d in cfg.data]
     n_train = sum(len(ds.split("train")) for ds in dsets)
     train_parts, val_parts = [], []
@@ -187,10 +218,38 @@ def build_datasets(cfg: TrainConfig) -> tuple[PairTensors, PairTensors, list[str
             va = _subset(va, max(1, cfg.max_val // len(dsets)), cfg.seed + 100 + k)
         train_parts.append((ds, tr))
         val_parts.append((ds, va))
+    checksums = [ds.checksum for ds in dsets]
+    if cfg.model == "field":
+        try:
+            f_train = FieldTensors(train_parts, augment=cfg.augment, seed=cfg.seed)
+            f_val = FieldTensors(val_parts, augment=False, seed=cfg.seed)
+        except ValueError as exc:
+            raise TrainError(f"--model field: {exc}") from None
+        return f_train, f_val, checksums
     paths = len(cfg.alphas) == 4 and cfg.alphas[3] > 0
     train = PairTensors(train_parts, augment=cfg.augment, seed=cfg.seed, paths=paths)
     val = PairTensors(val_parts, augment=False, seed=cfg.seed, paths=paths)
-    return train, val, [ds.checksum for ds in dsets]
+    return train, val, checksums
+
+
+def model_config(cfg: TrainConfig) -> Any:
+    """The configuration of the network ``cfg`` trains: its preset with ``--set`` applied."""
+    if cfg.model == "field":
+        from sandreg.models.field import FIELD_PRESETS
+
+        base: Any = FIELD_PRESETS.get(cfg.preset)
+    else:
+        base = preset(cfg.preset)
+    return dataclasses.replace(base, **cfg.model_overrides)
+
+
+def _loss(cfg: TrainConfig, out: Any, y: torch.Tensor, length: torch.Tensor, path: Any) -> Any:
+    """The run's loss terms (a NamedTuple whose first entry is the total)."""
+    if cfg.model == "field":
+        from sandreg.models.field import field_loss
+
+        return field_loss(out, y)
+    return geometric_loss(out, y, length, cfg.alphas, path=path, path_floor=cfg.path_floor)
 
 
 def _batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
@@ -198,7 +257,7 @@ def _batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
 
 
 def _collate(
-    ds: PairTensors, idx: np.ndarray, device: str
+    ds: Any, idx: np.ndarray, device: str
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """Image, region label, normalised length and (when ``ds.paths``) the path mask."""
     items = [ds[int(k)] for k in idx]
@@ -220,11 +279,14 @@ def _rank_world() -> tuple[int, int]:
 
 
 def evaluate_tensors(
-    model: torch.nn.Module, ds: PairTensors, cfg: TrainConfig, precision: str
+    model: torch.nn.Module, ds: Any, cfg: TrainConfig, precision: str
 ) -> dict[str, float]:
-    """Validation losses and headline metrics on ``ds`` (lengths reported in pixels)."""
+    """Validation losses and headline metrics on ``ds`` (lengths reported in pixels).
+
+    S&Reg: the regression head's median relative error and the thresholded region's Dice.
+    Field: the median, over samples, of the field's mean relative error."""
     model.eval()
-    sums = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0, "path": 0.0}
+    sums: dict[str, float] = {}
     rel, dice_scores = [], []
     n = 0
     with torch.no_grad():
@@ -232,9 +294,19 @@ def evaluate_tensors(
             x, y, length, path = _collate(ds, idx, cfg.device)
             with autocast(cfg.device, precision):
                 out = model(x)
-            terms = geometric_loss(out, y, length, cfg.alphas, path=path)
-            for k, v in zip(sums, terms):
-                sums[k] += v.item() * len(idx)
+            terms = _loss(cfg, out, y, length, path)
+            for k, v in zip(terms._fields, terms):
+                sums[k] = sums.get(k, 0.0) + v.item() * len(idx)
+            if cfg.model == "field":
+                from sandreg.models.field import FIELD_FLOOR
+
+                reach = torch.isfinite(y)
+                t = torch.where(reach, y, torch.zeros_like(y))
+                err = (out.field.float() - t).abs() / t.clamp_min(FIELD_FLOOR) * reach
+                per = err.sum((1, 2, 3)) / reach.sum((1, 2, 3)).clamp_min(1)
+                rel.append(per.cpu().numpy())
+                n += len(idx)
+                continue
             pred = out.length.float() * ds.diagonal
             true = length * ds.diagonal
             rel.append((torch.abs(pred - true) / true.clamp_min(1e-6)).cpu().numpy())
@@ -246,7 +318,8 @@ def evaluate_tensors(
     model.train()
     out_m = {f"val_{k}": v / max(n, 1) for k, v in sums.items()}
     out_m["val_median_rel_error"] = float(np.median(np.concatenate(rel)))
-    out_m["val_dice_hard"] = float(np.mean(np.concatenate(dice_scores)))
+    if dice_scores:
+        out_m["val_dice_hard"] = float(np.mean(np.concatenate(dice_scores)))
     return out_m
 
 
@@ -270,22 +343,33 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         raise TrainError("--device cuda asked for, but this PyTorch build sees no CUDA device")
     precision = resolve_precision(cfg.precision, cfg.device)
     out = Path(cfg.out)
+    if cfg.model not in TRAINABLE:
+        raise TrainError(
+            f"--model: unknown model {cfg.model!r}; choose from {', '.join(TRAINABLE)}"
+        )
+    model_cfg = model_config(cfg)
+    init_state = _read_init(cfg.init, model_cfg, cfg.model) if cfg.init and not resume else None
+    train_ds, val_ds, checksums = build_datasets(cfg)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-
-    train_ds, val_ds, checksums = build_datasets(cfg)
     train_families = sorted(
         {f for d in cfg.data for f in Dataset.open(d).manifest.get("families", {})}
     )
-    model_cfg = dataclasses.replace(preset(cfg.preset), **cfg.model_overrides)
     torch.manual_seed(cfg.seed)  # the initial weights depend on the seed alone
-    model = SRegNet(model_cfg).to(cfg.device)
+    model: torch.nn.Module = MODELS.get(cfg.model)(model_cfg).to(cfg.device)
     model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(opt, T_0=1, T_mult=2)
     start_epoch, best, best_epoch = 0, math.inf, 0
     history: list[dict[str, Any]] = []
     last = out / "last.pt"
+    if init_state is not None:
+        try:
+            check_state_fits(model, init_state, str(cfg.init))
+        except CheckpointError as exc:
+            raise TrainError(f"--init: {exc}") from None
+        model.load_state_dict(init_state)
+        log.info("starting from the weights in %s", cfg.init)
     if rank == 0:
         recover(out)  # complete or discard an epoch commit that a kill interrupted
     if world > 1:
@@ -293,7 +377,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
     if resume:
         if not last.is_file():
             raise TrainError(f"--resume: no checkpoint {last}")
-        doc = read_checkpoint(last)
+        doc = read_checkpoint(last, None)  # another model is refused below, naming --model
         missing = [
             k
             for k in ("optimizer", "scheduler", "epoch", "best_val", "rng", "data_checksum")
@@ -305,6 +389,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             )
         if isinstance(doc.get("train_config"), dict):
             _check_settings(cfg, doc["train_config"], last)
+        if doc["model_name"] != cfg.model:
+            raise TrainError(
+                f"--resume: {last} holds a {doc['model_name']} model, not --model {cfg.model}"
+            )
         if doc.get("data_checksum") != checksums:
             raise TrainError(f"--resume: {last} was trained on other data (checksums differ)")
         recorded_model = model_config_of(doc, last)
@@ -364,26 +452,21 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 file=sys.stderr,
                 dynamic_ncols=True,
             )
-        run = {"total": 0.0, "bce": 0.0, "dice": 0.0, "mse": 0.0, "path": 0.0}
+        run: dict[str, float] = {}
         for i, idx in enumerate(batches):
             x, y, length, path = _collate(train_ds, idx, cfg.device)
             with autocast(cfg.device, precision):
                 out_t = net(x)
-            terms = geometric_loss(out_t, y, length, cfg.alphas, path=path)
+            terms = _loss(cfg, out_t, y, length, path)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()
             sched.step(epoch + (i + 1) / len(batches))
-            for k, v in zip(run, terms):
-                run[k] += (v.item() - run[k]) / (i + 1)
+            for k, v in zip(terms._fields, terms):
+                run[k] = run.get(k, 0.0) + (v.item() - run.get(k, 0.0)) / (i + 1)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(
-                    loss=f"{run['total']:.3f}",
-                    bce=f"{run['bce']:.4f}",
-                    dice=f"{run['dice']:.3f}",
-                    mse=f"{run['mse']:.2e}",
-                )
+                bar.set_postfix({k: f"{v:.4g}" for k, v in run.items()})
         if bar is not None:
             bar.close()
         if rank == 0:

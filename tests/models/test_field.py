@@ -1,0 +1,184 @@
+"""The distance-field network (issue 13): model, loss, its pair predictor cross-checked with
+exact fields, its ONNX export in OpenVINO against torch."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, render_field_input
+from sandreg.geometry.fields import geodesic_field
+from sandreg.geometry.oracle import shortest_paths
+from sandreg.geometry.regions import region_joins
+from sandreg.maps.occupancy import OccupancyMap
+from sandreg.models.field import FIELD_FLOOR, FieldConfig, FieldNet, FieldOutput, field_loss
+from sandreg.models.field_pairs import FieldPairPredictor
+from sandreg.scenarios import load_scenario
+
+TINY = FieldConfig(encoder_channels=(4, 8, 8, 8, 8))
+
+
+def test_field_net_shapes_and_bad_input() -> None:
+    m = FieldNet(TINY).eval()
+    out = m(torch.rand(3, 2, 256, 256))
+    assert isinstance(out, FieldOutput)
+    assert out.field.shape == (3, 1, 256, 256)
+    assert (out.field >= 0).all()  # softplus: a distance is never negative
+    with pytest.raises(ValueError, match=r"expected input \(B, 2, 256, 256\)"):
+        m(torch.rand(1, 3, 256, 256))
+    with pytest.raises(ValueError, match="divisible"):
+        FieldNet(dataclasses.replace(TINY, input_size=250))
+    assert FieldConfig.from_dict(TINY.to_dict()) == TINY
+
+
+def test_field_input_is_free_space_and_the_goal_disc() -> None:
+    occ = np.zeros((32, 32), bool)
+    occ[:, 20] = True
+    img = render_field_input(occ, np.array([5.5, 7.5]))
+    assert img.shape == (2, 32, 32) and img.dtype == np.uint8
+    assert np.array_equal(img[0] == 0, occ)
+    assert np.array_equal(img[1] == 255, disc_mask(occ.shape, np.array([5.5, 7.5]), 3.0))
+
+
+def test_field_loss_is_the_relative_error_plus_the_slope_error() -> None:
+    t = torch.tensor([[[[0.1, 0.2, math.inf], [0.2, 0.3, 0.4]]]])
+    exact = torch.where(torch.isfinite(t), t, torch.zeros_like(t))
+    zero = field_loss(FieldOutput(exact.clone()), t)
+    assert float(zero.rel) == 0.0 and float(zero.grad) == 0.0 and float(zero.total) == 0.0
+    # a constant offset: relative error only (the slopes are the exact ones)
+    off = field_loss(FieldOutput(exact + 0.05), t)
+    reached = t[torch.isfinite(t)]
+    assert float(off.rel) == pytest.approx(float((0.05 / reached.clamp_min(FIELD_FLOOR)).mean()))
+    assert float(off.grad) == pytest.approx(0.0, abs=1e-7)
+    # the unreached pixel counts in neither term, whatever is predicted there
+    wild = exact.clone()
+    wild[0, 0, 0, 2] = 100.0
+    assert float(field_loss(FieldOutput(wild), t).total) == 0.0
+    # a wrong slope: only the gradient term sees a field that is exact on average
+    tilted = exact.clone()
+    tilted[0, 0, 1, :] += torch.tensor([-0.01, 0.0, 0.01])
+    assert float(field_loss(FieldOutput(tilted), t).grad) > 0
+
+
+class ExactFields(FieldPairPredictor):
+    """The pair predictor over the oracle's exact fields in place of a network."""
+
+    def __init__(self, **kw: object) -> None:
+        super().__init__(256, **kw)  # type: ignore[arg-type]
+        self.calls = 0
+
+    def _fields(self, maps, goals):  # type: ignore[no-untyped-def]
+        self.calls += len(goals)
+        out = np.stack([geodesic_field(m, g) for m, g in zip(maps, goals)]).astype(np.float32)
+        out[~np.isfinite(out)] = 1e4
+        return out
+
+
+def test_pair_predictor_on_exact_fields_gives_exact_lengths_and_joined_bands() -> None:
+    """With exact fields, a pair's field reading is its exact length (to the bilinear read
+    between pixel centres), the band holds the exact shortest path and joins the goals,
+    and the fields cost one pass per distinct goal."""
+    sc = load_scenario("complex")
+    goals = sc.goals[:6]
+    ia, ib = np.triu_indices(len(goals), 1)
+    pairs = np.stack([goals[ia], goals[ib]], axis=1)
+    exact = shortest_paths(sc.map.occupied, goals)
+    pred = ExactFields(lengths="regression").predict_pairs(sc.map, pairs)
+    assert pred.passes == len(goals)
+    want = exact.lengths[ia, ib]
+    np.testing.assert_allclose(pred.lengths, want, rtol=0.01, atol=1.5)
+    assert pred.disagreement is not None and (pred.disagreement < 1.5).all()
+    for k in range(len(pairs)):
+        region = pred.regions[k] >= 0.5
+        assert region_joins(sc.map.occupied, region, pairs[k, 0], pairs[k, 1], GOAL_RADIUS_PX)
+        path = exact.path(int(ia[k]), int(ib[k]))
+        t = np.linspace(0.02, 0.98, 25)[:, None, None]
+        on = (path[:-1] + t * (path[1:] - path[:-1])).reshape(-1, 2).astype(int)
+        free = ~sc.map.occupied[on[:, 1], on[:, 0]]  # a path along a wall touches its pixels
+        assert region[on[free, 1], on[free, 0]].all()
+    # region lengths: real paths kept to the bands, never below the exact length
+    byregion = ExactFields().predict_pairs(sc.map, pairs)
+    assert byregion.from_region is not None and byregion.from_region.all()
+    assert (byregion.lengths >= want - 1e-6).all()
+    np.testing.assert_allclose(byregion.lengths, want, rtol=0.03)  # see models.pairs
+
+
+def test_band_slack_widens_the_region_and_bad_slack_is_refused() -> None:
+    occ = np.zeros((256, 256), bool)
+    pairs = np.array([[[40.5, 128.5], [216.5, 128.5]]])
+    tight = ExactFields(band_rel=0.0, band_px=2.0).predict_pairs(OccupancyMap(occ), pairs)
+    wide = ExactFields(band_rel=0.2, band_px=2.0).predict_pairs(OccupancyMap(occ), pairs)
+    a, b = tight.regions[0] >= 0.5, wide.regions[0] >= 0.5
+    assert a.sum() < b.sum() and not (a & ~b).any()
+    with pytest.raises(ValueError, match="band_rel"):
+        ExactFields(band_rel=-0.1)
+    with pytest.raises(ValueError, match="pairs must have shape"):
+        ExactFields().predict_pairs(OccupancyMap(occ), np.zeros((2, 2)))
+
+
+def test_predict_samples_reads_two_fields_per_sample() -> None:
+    from sandreg.data.sample import Sample
+
+    occ = np.zeros((256, 256), bool)
+    occ[60:200, 120:136] = True
+    none = np.zeros_like(occ)
+    samples = [
+        Sample(occ, np.array(a), np.array(b), none, 0.0, np.zeros((1, 2)), "x", 0, 0)
+        for a, b in (([30.5, 128.5], [220.5, 128.5]), ([30.5, 30.5], [60.5, 40.5]))
+    ]
+    p = ExactFields()
+    regions, lengths = p.predict_samples(samples)
+    assert p.calls == 4 and regions.shape == (2, 256, 256)
+    exact = [shortest_paths(occ, np.stack([s.start, s.goal])).lengths[0, 1] for s in samples]
+    np.testing.assert_allclose(lengths, exact, rtol=0.01)
+
+
+def test_the_shipped_field_network_reads_lengths_off_its_fields() -> None:
+    """Its fields' own lengths on `complex`'s 66 pairs are near the exact ones (median
+    10.4%, within 15%; an untrained network is off by 30%), from 12 passes."""
+    from sandreg.models.runtime import OpenVinoFieldPredictor
+
+    sc = load_scenario("complex")
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    pred = OpenVinoFieldPredictor(lengths="field").predict_pairs(sc.map, pairs)
+    exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
+    assert pred.passes == len(sc.goals)
+    assert np.median(np.abs(pred.lengths - exact) / exact) < 0.15
+
+
+def test_openvino_runs_the_exported_field_network_as_torch_does(tmp_path) -> None:
+    """The exported graph (f32 in OpenVINO) gives torch's fields at the inner resolution."""
+    from sandreg.models.checkpoint import save_checkpoint
+    from sandreg.models.export import FieldInner, export_onnx
+    from sandreg.models.runtime import OpenVinoFieldPredictor, WeightsError
+
+    torch.manual_seed(0)
+    m = FieldNet(TINY)
+    with torch.no_grad():
+        m.train()(torch.rand(2, 2, 256, 256))  # non-trivial batch-norm statistics
+    m.eval()
+    save_checkpoint(tmp_path / "f.pt", m)
+    onnx_path = export_onnx(tmp_path / "f.onnx", tmp_path / "f.pt", precision="fp32")
+    with pytest.raises(ValueError, match="fp32 only"):
+        export_onnx(tmp_path / "g.onnx", tmp_path / "f.pt", precision="int8")
+    p = OpenVinoFieldPredictor(onnx_path, precision="f32")
+    occ = np.zeros((256, 256), bool)
+    occ[100:140, 50:200] = True
+    x = np.stack([render_field_input(occ, np.array([30.5, 30.5]))] * 2)
+    got = p.forward_fields(x)
+    with torch.no_grad():
+        want = FieldInner(m)(torch.from_numpy(x.astype(np.float32) / 255.0))[:, 0].numpy()
+    assert got.shape == (2, 128, 128)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)
+    # an S&Reg file is not a field network, and the other way round
+    from sandreg.models.runtime import OpenVinoPredictor, shipped_onnx_path
+
+    with pytest.raises(WeightsError, match="not a sandreg distance-field model"):
+        OpenVinoFieldPredictor(shipped_onnx_path("openvino"))
+    with pytest.raises(WeightsError, match="not a sandreg S&Reg model"):
+        OpenVinoPredictor(onnx_path)
