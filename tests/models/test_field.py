@@ -107,6 +107,29 @@ def test_pair_predictor_on_exact_fields_gives_exact_lengths_and_joined_bands() -
     np.testing.assert_allclose(byregion.lengths, want, rtol=0.03)  # see models.pairs
 
 
+def test_the_predictor_draws_what_training_drew() -> None:
+    """The predictor paints each goal's disc into a reused buffer; its inputs are
+    byte-identical to render_field_input's, on one map and across maps."""
+
+    class Capture(FieldPairPredictor):
+        def __init__(self) -> None:
+            super().__init__(256, batch_size=3)
+            self.seen: list[np.ndarray] = []
+
+        def forward_fields(self, x):  # type: ignore[no-untyped-def]
+            self.seen.extend(x.copy())
+            return np.zeros((len(x), 128, 128), np.float32)
+
+    rng = np.random.default_rng(3)
+    maps = [rng.random((256, 256)) < 0.2 for _ in range(2)]
+    goals = np.array([[10.5, 20.25], [200.0, 3.7], [128.5, 128.5], [0.4, 255.6], [77.7, 5.1]])
+    which = [0, 0, 1, 1, 0]
+    p = Capture()
+    p._fields([maps[i] for i in which], goals)
+    for x, i, g in zip(p.seen, which, goals):
+        assert np.array_equal(x, render_field_input(maps[i], g))
+
+
 def test_band_slack_widens_the_region_and_bad_slack_is_refused() -> None:
     occ = np.zeros((256, 256), bool)
     pairs = np.array([[[40.5, 128.5], [216.5, 128.5]]])

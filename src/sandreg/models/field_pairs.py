@@ -173,7 +173,7 @@ class FieldPairPredictor:
         t3 = time.perf_counter()
         timings = {"render": t1 - t0, "inference": t2 - t1, "regions": t3 - t2}
         pred = finish_prediction(
-            occupancy, frame, net_occ, pts, regions, lengths, self.lengths, timings
+            occupancy, frame, net_occ, pts, net_pts, regions, lengths, self.lengths, timings
         )
         return FieldPrediction(
             lengths=pred.lengths,

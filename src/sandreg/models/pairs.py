@@ -295,7 +295,15 @@ class NetworkPairPredictor:
             regions = np.empty((0, size, size), dtype=np.uint8)
         timings = {"render": render_s, "inference": infer_s}
         return finish_prediction(
-            occupancy, frame, renderer.occupied, pts, regions, lengths, self.lengths, timings
+            occupancy,
+            frame,
+            renderer.occupied,
+            pts,
+            net_pts,
+            regions,
+            lengths,
+            self.lengths,
+            timings,
         )
 
 
@@ -304,6 +312,7 @@ def finish_prediction(
     frame: NetworkFrame,
     net_occupied: NDArray[np.bool_],
     pts: NDArray[np.float64],
+    net_pts: NDArray[np.float64],
     regions: NDArray[np.uint8],
     lengths: NDArray[np.float64],
     source: str,
@@ -312,8 +321,8 @@ def finish_prediction(
     """A :class:`PairPrediction` from network-frame regions ``(K, R, R)`` (uint8,
     probability x 255) and lengths ``(K,)`` (network pixels): the lengths raised to the
     straight line and, with ``source="region"``, replaced by those of real paths kept to
-    the regions (see :meth:`NetworkPairPredictor.predict_pairs`)."""
-    net_pts = frame.points_to_net(pts)
+    the regions (see :meth:`NetworkPairPredictor.predict_pairs`); ``net_pts`` are ``pts`` in
+    the network frame."""
     held = NetRegions(NetworkFrame.fit(occupancy.shape, regions.shape[-1]), regions)
     map_lengths = frame.lengths_to_map(at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1]))
     from_region = np.zeros(len(pts), dtype=bool)

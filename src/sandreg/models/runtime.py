@@ -66,7 +66,7 @@ def _onnx_file(path: str | os.PathLike[str] | None, runtime: str) -> Path:
     return p
 
 
-def _sreg_config(meta: dict[str, str], path: Path, model_name: str = "sreg") -> dict[str, Any]:
+def _model_config(meta: dict[str, str], path: Path, model_name: str = "sreg") -> dict[str, Any]:
     """The model config in an ONNX file's metadata, or a clear error if it is not ours."""
     if meta.get("model_name") != model_name:
         what = "distance-field" if model_name == "field" else "S&Reg"
@@ -136,7 +136,7 @@ class OnnxPredictor(NetworkPairPredictor):
         except Exception as exc:  # onnxruntime raises its own kinds on corrupt files
             raise WeightsError(f"cannot load ONNX weights {p}: {exc}") from None
         self.meta: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.config = _sreg_config(self.meta, p)
+        self.config = _model_config(self.meta, p)
         self.precision = f"onnx {self.meta.get('precision', '?')}"
         super().__init__(int(self.config.get("input_size", 256)), batch_size, lengths)
         self.path = p
@@ -266,7 +266,7 @@ class _OpenVinoGraph:
             if model.has_rt_info(["framework", key])
         }
         self.meta = meta
-        self.config = _sreg_config(meta, p, "field" if runtime == "field" else "sreg")
+        self.config = _model_config(meta, p, "field" if runtime == "field" else "sreg")
         size = int(self.config.get("input_size", 256))
         channels = int(self.config.get("in_channels", 3))
         self.threads = int(threads) if threads else default_threads()
@@ -343,13 +343,12 @@ class ThreadPolicy:
 
     def choose(self) -> int:
         """The index of the copy the next batch runs on."""
-        for i, t in enumerate(self.per_item):
-            if t is None:
-                return i
-        known = [t for t in self.per_item if t is not None]
-        best = int(np.argmin(known))
-        if len(known) > 1 and self._batches % self.probe_every == self.probe_every - 1:
-            return (best + 1 + self._batches // self.probe_every % (len(known) - 1)) % len(known)
+        if None in self.per_item:
+            return self.per_item.index(None)
+        best, n = self._best(), len(self.per_item)
+        if n > 1 and self._batches % self.probe_every == self.probe_every - 1:
+            turn = self._batches // self.probe_every % (n - 1)  # the other copies in turn
+            return (best + 1 + turn) % n
         return best
 
     def infer(self, inputs: dict[str, Any], items: int, *, learn: bool = True) -> Any:

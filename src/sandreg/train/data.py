@@ -71,7 +71,33 @@ def _symmetry(key: tuple[int, int, int], *arrays: NDArray[np.float32]) -> list[N
     return [a[:, :, ::-1] for a in out] if flip else out
 
 
-class PairTensors(torch.utils.data.Dataset):
+class _SampleTensors(torch.utils.data.Dataset):
+    """What both tensor datasets share: the packed maps, their size, the epoch and seed that
+    draw each item's symmetry."""
+
+    def __init__(self, occupied: NDArray[np.uint8], *, augment: bool, seed: int) -> None:
+        self.occupied = occupied
+        self.width = self.occupied.shape[-1] * 8
+        self.height = self.occupied.shape[1]
+        self.diagonal = float(np.hypot(self.width, self.height))
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.occupied)
+
+    def _augmented(self, k: int, *arrays: NDArray[np.float32]) -> list[NDArray[Any]]:
+        """``arrays`` under item ``k``'s symmetry (as they are without ``augment``)."""
+        if not self.augment:
+            return list(arrays)
+        return _symmetry((self.seed, self.epoch, int(k)), *arrays)
+
+
+class PairTensors(_SampleTensors):
     """Samples from one or more datasets (and index subsets) as network tensors.
 
     Items are ``(image (3, H, W) float in [0, 1], target (C, H, W) float, length_norm,
@@ -91,7 +117,8 @@ class PairTensors(torch.utils.data.Dataset):
         paths: bool = False,
     ) -> None:
         a = _gather(parts, ("occupied", "region", "start", "goal", "length"))
-        self.occupied, self.region = a["occupied"], a["region"]
+        super().__init__(a["occupied"], augment=augment, seed=seed)
+        self.region = a["region"]
         self.start, self.goal, self.length = a["start"], a["goal"], a["length"]
         self.source_index = a["index"]
         self.paths = paths
@@ -104,19 +131,7 @@ class PairTensors(torch.utils.data.Dataset):
                     offs.append(np.array([offs[-1][-1] + len(pts[-1])]))
             self.path_points = np.concatenate(pts) if pts else np.zeros((0, 2))
             self.path_offsets = np.concatenate(offs)
-        self.width = self.occupied.shape[-1] * 8
-        self.height = self.occupied.shape[1]
-        self.diagonal = float(np.hypot(self.width, self.height))
-        self.augment = augment
-        self.seed = seed
-        self.epoch = 0
         self._disc = _disc_offsets(GOAL_RADIUS_PX)
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def __len__(self) -> int:
-        return len(self.length)
 
     def _image(self, k: int) -> NDArray[np.float32]:
         h, w = self.height, self.width
@@ -141,8 +156,7 @@ class PairTensors(torch.utils.data.Dataset):
         if self.paths:
             pts = self.path_points[self.path_offsets[k] : self.path_offsets[k + 1]]
             region = np.stack([region[0], path_pixels(pts, self.height, self.width)])
-        if self.augment:
-            img, region = _symmetry((self.seed, self.epoch, int(k)), img, region)
+        img, region = self._augmented(k, img, region)
         return (
             torch.from_numpy(np.ascontiguousarray(img)),
             torch.from_numpy(np.ascontiguousarray(region)),
@@ -151,7 +165,7 @@ class PairTensors(torch.utils.data.Dataset):
         )
 
 
-class FieldTensors(torch.utils.data.Dataset):
+class FieldTensors(_SampleTensors):
     """Samples with distance fields (``sandreg data fields``) as field-network tensors.
 
     Items are ``(image (2, H, W) float in [0, 1], target (1, H, W) float, 0, index)``: the
@@ -174,20 +188,9 @@ class FieldTensors(torch.utils.data.Dataset):
                     "'sandreg data fields')"
                 )
         a = _gather(parts, ("occupied", "field", "start"))
-        self.occupied, self.field, self.start = a["occupied"], a["field"], a["start"]
+        super().__init__(a["occupied"], augment=augment, seed=seed)
+        self.field, self.start = a["field"], a["start"]
         self.source_index = a["index"]
-        self.width = self.occupied.shape[-1] * 8
-        self.height = self.occupied.shape[1]
-        self.diagonal = float(np.hypot(self.width, self.height))
-        self.augment = augment
-        self.seed = seed
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def __len__(self) -> int:
-        return len(self.start)
 
     def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
         from sandreg.data.sample import render_field_input
@@ -195,8 +198,7 @@ class FieldTensors(torch.utils.data.Dataset):
         occ = np.unpackbits(self.occupied[k], axis=-1, count=self.width).astype(bool)
         img = render_field_input(occ, self.start[k]).astype(np.float32) / np.float32(255.0)
         target = (self.field[k].astype(np.float32) / np.float32(self.diagonal))[None]
-        if self.augment:
-            img, target = _symmetry((self.seed, self.epoch, int(k)), img, target)
+        img, target = self._augmented(k, img, target)
         return (
             torch.from_numpy(np.ascontiguousarray(img)),
             torch.from_numpy(np.ascontiguousarray(target)),

@@ -51,9 +51,6 @@ from sandreg.train.precision import autocast, resolve_precision
 
 log = logging.getLogger(__name__)
 
-TRAINABLE = ("sreg", "field")
-"""The networks ``sandreg train --model`` trains."""
-
 
 class TrainError(SandregError):
     """Training cannot start or resume as asked."""
@@ -285,6 +282,8 @@ def evaluate_tensors(
 
     S&Reg: the regression head's median relative error and the thresholded region's Dice.
     Field: the median, over samples, of the field's mean relative error."""
+    from sandreg.models.field import FIELD_FLOOR
+
     model.eval()
     sums: dict[str, float] = {}
     rel, dice_scores = [], []
@@ -298,8 +297,6 @@ def evaluate_tensors(
             for k, v in zip(terms._fields, terms):
                 sums[k] = sums.get(k, 0.0) + v.item() * len(idx)
             if cfg.model == "field":
-                from sandreg.models.field import FIELD_FLOOR
-
                 reach = torch.isfinite(y)
                 t = torch.where(reach, y, torch.zeros_like(y))
                 err = (out.field.float() - t).abs() / t.clamp_min(FIELD_FLOOR) * reach
@@ -343,10 +340,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         raise TrainError("--device cuda asked for, but this PyTorch build sees no CUDA device")
     precision = resolve_precision(cfg.precision, cfg.device)
     out = Path(cfg.out)
-    if cfg.model not in TRAINABLE:
-        raise TrainError(
-            f"--model: unknown model {cfg.model!r}; choose from {', '.join(TRAINABLE)}"
-        )
+    if cfg.model not in MODELS:
+        known = ", ".join(MODELS.names())
+        raise TrainError(f"--model: unknown model {cfg.model!r}; choose from {known}")
     model_cfg = model_config(cfg)
     init_state = _read_init(cfg.init, model_cfg, cfg.model) if cfg.init and not resume else None
     train_ds, val_ds, checksums = build_datasets(cfg)
