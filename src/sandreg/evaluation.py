@@ -56,6 +56,14 @@ def region_connects(
     return region_joins(occupied, region, start, goal, radius)
 
 
+def region_area(occupied: NDArray[np.bool_], region: NDArray[np.bool_]) -> float:
+    """The share of the map's free pixels inside the region (what a region-guided planner
+    samples from: a region that joins its goals by covering the map guides nothing)."""
+    free = ~np.asarray(occupied, dtype=bool)
+    n = int(free.sum())
+    return float((region & free).sum() / n) if n else 0.0
+
+
 def dice_iou(pred: NDArray[np.bool_], label: NDArray[np.bool_]) -> tuple[float, float]:
     inter = float(np.logical_and(pred, label).sum())
     total = float(pred.sum() + label.sum())
@@ -129,6 +137,7 @@ class Evaluation:
             "iou": float(np.mean([c["iou"] for c in self.cases])),
             "coverage": float(np.mean(cov)),
             "coverage_share_ge_0.9": float(np.mean(cov >= 0.9)),
+            "area": float(np.mean([c.get("area", math.nan) for c in self.cases])),
             "lengths": self.lengths,
             "region_length_share": float(
                 np.mean([bool(c.get("from_region", False)) for c in self.cases])
@@ -194,6 +203,7 @@ def evaluate_samples(
                     "dice": dice,
                     "iou": iou,
                     "coverage": path_coverage(hard, s.path),
+                    "area": region_area(s.occupied, hard),
                     "region_connected": region_connects(s.occupied, hard, s.start, s.goal),
                     "from_region": math.isfinite(geo),
                     "family": s.family,
@@ -246,6 +256,7 @@ def write_report(
                 "dice",
                 "iou",
                 "coverage",
+                "area",
                 "region_connected",
                 "from_region",
                 "family",

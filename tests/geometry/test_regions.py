@@ -184,3 +184,94 @@ def test_an_end_point_that_is_not_free_has_no_region_path() -> None:
     assert region_path(occ, every, np.array([1.5, 1.5]), np.array([8.5, 1.5])) is not None
     with pytest.raises(ValueError, match="finite"):
         RegionPaths(occ, penalty=float("inf"))
+
+
+def _lowest_joining_level(occ, score, a, b, radius, factor=1):  # type: ignore[no-untyped-def]
+    """Brute force: the least distinct score value whose sublevel set joins the goals."""
+    fine = np.kron(score, np.ones((factor, factor))) if factor > 1 else score
+    if region_joins(occ, np.zeros(occ.shape, bool), a, b, radius):
+        return -np.inf
+    for t in np.unique(score):
+        if region_joins(occ, fine <= t, a, b, radius):
+            return float(t)
+    return np.inf
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("factor", [1, 2])
+def test_band_levels_are_the_lowest_joining_level(seed: int, factor: int) -> None:
+    from sandreg.geometry.regions import BandLevels
+
+    rng = np.random.default_rng(seed)
+    occ = ndimage.binary_opening(rng.random((48, 48)) < 0.45, iterations=1)
+    occ[:, 23:25] = True
+    occ[int(rng.integers(5, 40)) : int(rng.integers(5, 40)) + 3, 23:25] = False  # a door
+    free = np.argwhere(~occ)
+    pick = rng.choice(len(free), 2, replace=False)
+    a, b = free[pick[0], ::-1] + 0.5, free[pick[1], ::-1] + 0.5
+    score = rng.random((48 // factor, 48 // factor)).astype(np.float32) * 100
+    levels = BandLevels(occ, radius=2.0, step=0.25)
+    got = levels.level(score, a, b, exact=True)
+    want = _lowest_joining_level(occ, score, a, b, 2.0, factor)
+    fine = np.kron(score, np.ones((factor, factor))) if factor > 1 else score
+    quick = levels.level(score, a, b)  # over whole blocks first: joins too, never lower
+    assert quick >= got
+    if np.isfinite(quick):
+        assert region_joins(occ, fine <= quick, a, b, 2.0)
+    if factor == 1:
+        assert quick == got
+    if np.isfinite(want):
+        assert want <= got <= want + 0.25  # rounded up to the step, never below
+        assert region_joins(occ, fine <= got, a, b, 2.0)
+    else:
+        assert got == want
+    # the scratch is clean: the same answer again, and for the other direction
+    assert levels.level(score, a, b, exact=True) == got
+    assert levels.level(score, b, a, exact=True) == got
+
+
+def test_band_levels_through_the_door_and_without_one() -> None:
+    from sandreg.geometry.regions import BandLevels
+
+    occ, a, b = _room_with_door()
+    score = np.zeros(occ.shape, np.float32)
+    score[:, :] = 10.0
+    score[38:44, :] = 50.0  # the door's row is dearer
+    levels = BandLevels(occ, radius=3.0)
+    assert levels.level(score, a, b) == 50.0  # the band must rise to the door
+    dear = score.copy()
+    dear[38:44, :] = np.inf  # no band holds the door
+    assert levels.level(dear, a, b) == np.inf
+    assert levels.level(np.full((30, 30), np.inf, np.float32), a, b) == np.inf  # (2x2 blocks)
+    near = np.array([14.5, 10.5])
+    assert levels.level(score, a, near) == -np.inf  # the goal discs alone join them
+    occ[40:42, 30:32] = True
+    assert BandLevels(occ, radius=3.0).level(score, a, b) == np.inf
+    with pytest.raises(ValueError, match="does not tile"):
+        levels.level(np.zeros((7, 7), np.float32), a, b)
+    with pytest.raises(ValueError, match="step"):
+        BandLevels(occ, step=0.0)
+
+
+def test_band_levels_over_whole_blocks_and_a_door_narrower_than_a_block() -> None:
+    """A half-resolution score: through a wide door the search over whole free blocks finds
+    the least level; a 1 px door no whole block passes is searched pixel by pixel."""
+    from sandreg.geometry.regions import BandLevels
+
+    occ = np.zeros((64, 64), bool)
+    occ[:, 30:34] = True
+    occ[40:44, 30:34] = False  # a 4 px door, on the blocks' grid
+    a, b = np.array([10.5, 10.5]), np.array([54.5, 10.5])
+    rng = np.random.default_rng(0)
+    score = (rng.random((32, 32)) * 10).astype(np.float32)
+    score[20:22, 15:17] = 40.0  # the door's blocks are dear
+    levels = BandLevels(occ, radius=3.0, step=0.25)
+    quick, exact = levels.level(score, a, b), levels.level(score, a, b, exact=True)
+    assert quick == exact == 40.0
+    occ[40:44, 30:34] = True
+    occ[41, 30:34] = False  # a 1 px door: no path of whole blocks
+    narrow = BandLevels(occ, radius=3.0, step=0.25)
+    assert narrow.level(score, a, b) == narrow.level(score, a, b, exact=True) == 40.0
+    fine = np.kron(score, np.ones((2, 2)))
+    assert region_joins(occ, fine <= 40.0, a, b, 3.0)
+    assert not region_joins(occ, fine < 40.0, a, b, 3.0)

@@ -143,6 +143,51 @@ def test_band_slack_widens_the_region_and_bad_slack_is_refused() -> None:
         ExactFields().predict_pairs(OccupancyMap(occ), np.zeros((2, 2)))
 
 
+class BlockedFields(ExactFields):
+    """Exact fields with a false ridge across the door of a wall: the fields are off by
+    far more than the band's slack there."""
+
+    def _fields(self, maps, goals):  # type: ignore[no-untyped-def]
+        out = super()._fields(maps, goals)
+        out[:, 100:156, 120:136] += 80.0
+        return out
+
+
+def _wall_with_door() -> tuple[np.ndarray, np.ndarray]:
+    occ = np.zeros((256, 256), bool)
+    occ[:, 120:136] = True
+    occ[110:146, 120:136] = False  # a door in the middle of the wall
+    return occ, np.array([[[40.5, 60.5], [216.5, 60.5]]])
+
+
+def test_a_band_cut_by_bad_fields_is_raised_until_it_joins() -> None:
+    """Where the fields are wrong at the door, the fixed-slack band is cut there; the
+    joined band (the default) rises to ``band_px`` above the lowest level that passes the
+    door, holds the exact path, and is no wider where the fixed band already joins."""
+    occ, pairs = _wall_with_door()
+    om = OccupancyMap(occ)
+    fixed = BlockedFields(join=False, lengths="regression").predict_pairs(om, pairs)
+    joined = BlockedFields(lengths="regression").predict_pairs(om, pairs)
+    cut, band = fixed.regions[0] >= 0.5, joined.regions[0] >= 0.5
+    assert not region_joins(occ, cut, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
+    assert region_joins(occ, band, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
+    assert not (cut & ~band).any()  # only raised
+    assert band[110:146, 120:136].any(axis=0).all()  # through the door
+    # exact fields: the fixed band joins already, and joining changes nothing
+    a = ExactFields(join=False).predict_pairs(om, pairs).regions[0]
+    b = ExactFields().predict_pairs(om, pairs).regions[0]
+    assert np.array_equal(a, b)
+    # evaluate's path: the same band from the samples' side
+    from sandreg.data.sample import Sample
+
+    none = np.zeros_like(occ)
+    sample = Sample(occ, pairs[0, 0], pairs[0, 1], none, 0.0, np.zeros((1, 2)), "x", 0, 0)
+    regions, _ = BlockedFields().predict_samples([sample])
+    assert region_joins(occ, regions[0] >= 0.5, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
+    regions, _ = BlockedFields(join=False).predict_samples([sample])
+    assert not region_joins(occ, regions[0] >= 0.5, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
+
+
 def test_predict_samples_reads_two_fields_per_sample() -> None:
     from sandreg.data.sample import Sample
 
@@ -162,7 +207,7 @@ def test_predict_samples_reads_two_fields_per_sample() -> None:
 
 def test_the_shipped_field_network_reads_lengths_off_its_fields() -> None:
     """Its fields' own lengths on `complex`'s 66 pairs are near the exact ones (median
-    10.4%, within 15%; an untrained network is off by 30%), from 12 passes."""
+    6.6%, within 15%; an untrained network is off by 30%), from 12 passes."""
     from sandreg.models.runtime import OpenVinoFieldPredictor
 
     sc = load_scenario("complex")

@@ -235,10 +235,22 @@ def format_table(doc: dict[str, Any]) -> str:
     for (scenario, variant), r in rows.items():
         base = rows.get((scenario, "refined"))
         if variant == "field" and base and r["timings"]["inference"]:
-            ratio = base["timings"]["inference"] / r["timings"]["inference"]
-            lines.append(f"{scenario}: sreg-field's inference is {ratio:.1f}x faster than sreg's")
+            lines.append(f"{scenario}: sreg-field's {_speedup(base['timings'], r['timings'])}")
     mg, mf = doc.get("many_goals"), doc.get("many_goals_field")
     if mg and mf and mf["timings"]["inference"]:
-        ratio = mg["timings"]["inference"] / mf["timings"]["inference"]
-        lines.append(f"{mg['goals']} goals: sreg-field's inference is {ratio:.1f}x faster")
+        lines.append(f"{mg['goals']} goals: sreg-field's {_speedup(mg['timings'], mf['timings'])}")
     return "\n".join(lines)
+
+
+def _speedup(base: dict[str, float], field: dict[str, float]) -> str:
+    """sreg's inference over sreg-field's, alone and with the stages each needs to have
+    its regions (render, inference and sreg-field's bands, ``regions``)."""
+
+    def upto(t: dict[str, float]) -> float:
+        return sum(t.get(k) or 0.0 for k in ("render", "inference", "regions"))
+
+    alone = base["inference"] / field["inference"]
+    return (
+        f"inference is {alone:.1f}x faster than sreg's; with the bands "
+        f"({(field.get('regions') or 0.0) * 1e3:.0f} ms) {upto(base) / upto(field):.1f}x"
+    )

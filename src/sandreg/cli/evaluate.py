@@ -171,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         f"coverage          {m['coverage']:.1%} of the exact path inside the region "
         f"({m['coverage_share_ge_0.9']:.1%} of cases >= 90%)"
     )
+    print(f"region area       {m['area']:.1%} of the free pixels on average")
     lengths_ms = (
         f" + {m['seconds_per_pair_lengths'] * 1e3:.1f} ms region lengths"
         if args.lengths == "region"

@@ -186,3 +186,115 @@ def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
         counts[b] = 0
         k += 1
     return dist
+
+
+@njit(cache=True, inline="always")
+def _bucket(x: float, step: float) -> int:
+    """The bucket of a score: ceil(x / step), at least 0; -2 (never passed) for +inf and
+    NaN, which no band holds."""
+    if not x < np.inf:
+        return -2
+    k = int(np.ceil(x / step))
+    return k if k > 0 else 0
+
+
+@njit(cache=True)
+def band_bottleneck(
+    free: np.ndarray,
+    score: np.ndarray,
+    factor: int,
+    through: np.ndarray,
+    start: int,
+    goal: int,
+    step: float,
+    mark: np.ndarray,
+    work: np.ndarray,
+) -> float:
+    """The least level ``k * step`` (``k`` a whole number) such that the free pixels of
+    score at most that level, plus the ``through`` pixels, join ``start`` to ``goal``
+    4-connected: at most ``step`` above the exact least level; -inf when the ``through``
+    pixels alone join them, inf when no free path does.
+
+    Pixel ``(r, c)`` of ``free`` ``(H, W)`` has score ``score[r // factor, c // factor]``
+    (a coarser grid's value over each block of ``factor`` x ``factor`` pixels); a pixel of
+    score +inf or NaN is in no band, so is never passed (unless ``through``).  A flood
+    fill that raises its level one bucket of width ``step`` at a time (a bottleneck
+    Dijkstra on a bucket queue): every pixel below the answer is visited once, with no
+    heap.  Scratch: ``mark`` ``(H * W,)`` int8, all 0 on entry and on return; ``work``
+    ``(3, H * W)`` int64.
+    """
+    h, w = free.shape
+    heads = np.full(1024, -1, dtype=np.int64)  # bucket k: pixels of level k, linked by nxt
+    nxt = work[0]
+    stack = work[1]
+    touched = work[2]
+    n_touched = 0
+    sr, sc = start // w, start % w
+    level = -1
+    if not through[sr, sc]:
+        level = _bucket(score[sr // factor, sc // factor], step)
+        if level == -2:
+            return np.inf
+    mark[start] = 2
+    touched[0] = start
+    n_touched = 1
+    stack[0] = start
+    top = 1
+    out = np.inf
+    found = start == goal
+    while not found:
+        while top > 0 and not found:
+            top -= 1
+            u = stack[top]
+            ur, uc = u // w, u % w
+            for k in range(4):
+                vr = ur + (1 if k == 0 else -1 if k == 1 else 0)
+                vc = uc + (1 if k == 2 else -1 if k == 3 else 0)
+                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
+                    continue
+                v = vr * w + vc
+                if mark[v] == 2:
+                    continue
+                kv = -1 if through[vr, vc] else _bucket(score[vr // factor, vc // factor], step)
+                if kv == -2:
+                    continue
+                if mark[v] == 0:
+                    touched[n_touched] = v
+                    n_touched += 1
+                if kv <= level:
+                    mark[v] = 2
+                    stack[top] = v
+                    top += 1
+                    if v == goal:
+                        found = True
+                        break
+                elif mark[v] == 0:
+                    mark[v] = 1
+                    if kv >= heads.shape[0]:
+                        grown = np.full(max(2 * heads.shape[0], kv + 1), -1, dtype=np.int64)
+                        grown[: heads.shape[0]] = heads
+                        heads = grown
+                    nxt[v] = heads[kv]
+                    heads[kv] = v
+        if found:
+            break
+        level += 1
+        while level < heads.shape[0] and heads[level] < 0:
+            level += 1
+        if level >= heads.shape[0]:
+            break
+        v = heads[level]
+        heads[level] = -1
+        while v >= 0:
+            if mark[v] == 1:
+                mark[v] = 2
+                stack[top] = v
+                top += 1
+                if v == goal:
+                    found = True
+            v = nxt[v]
+    if found:
+        out = -np.inf if level < 0 else level * step
+    for k in range(n_touched):
+        mark[touched[k]] = 0
+    return out

@@ -106,6 +106,127 @@ def connect_region(
     return out, True
 
 
+class BandLevels:
+    """A low level at which a score map's band joins two goals, on one map.
+
+    For a score ``s`` over the map's pixels (e.g. ``f_i + f_j`` for two distance fields),
+    the bands ``{s <= t}`` grow with ``t``; :meth:`level` finds a ``t`` at which the band
+    plus the two goal discs joins the goals through free pixels, 4-connected: the check of
+    :func:`region_joins`, so ``region_joins(occupied, s <= t, start, goal)`` holds for
+    every ``t >= level``.  With ``exact`` it is the least such ``t``.
+
+    A score coarser than the map by a whole factor ``f`` (each value covers a block of
+    ``f`` x ``f`` pixels, as a half-resolution network's) is searched first over the
+    blocks that are wholly free: ``f * f`` times fewer cells, and a path of such
+    blocks is a path of their pixels, so the level found there joins the band too.  It is
+    the least over paths of whole blocks, so a passage narrower than a block can leave it
+    higher than the least; where no path of whole blocks exists, the pixels are searched.
+
+    The level is found to within ``step`` (rounded up, so the band at it still joins).
+
+    Args:
+        occupied: ``(H, W)`` bool grid.
+        radius: the goal discs' radius (pixels).
+        step: the level's resolution (score units).
+    """
+
+    def __init__(
+        self, occupied: NDArray[np.bool_], *, radius: float = GOAL_RADIUS_PX, step: float = 0.5
+    ) -> None:
+        if not (step > 0 and math.isfinite(step)):
+            raise ValueError(f"step must be a finite number > 0, got {step}")
+        self.step = float(step)
+        self.occupied = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
+        self.free = ~self.occupied
+        self.radius = float(radius)
+        self._scratch: dict[int, tuple[NDArray[np.int8], NDArray[np.int64]]] = {}
+        self._blocks: dict[int, NDArray[np.bool_]] = {}
+        self._disc_cache: dict[tuple[float, float, int], NDArray[np.bool_]] = {}
+        self._ends: dict[tuple[float, float], tuple[int | None, NDArray[np.bool_]]] = {}
+
+    def _end(self, point: NDArray[np.float64]) -> tuple[int | None, NDArray[np.bool_]]:
+        key = (float(point[0]), float(point[1]))
+        if key not in self._ends:
+            disc = disc_mask(self.occupied.shape, point, self.radius) & self.free
+            self._ends[key] = (_cell(self.free, point, self.radius), disc)
+        return self._ends[key]
+
+    def _search(
+        self,
+        free: NDArray[np.bool_],
+        score: NDArray[np.float32],
+        factor: int,
+        through: NDArray[np.bool_],
+        a: int,
+        b: int,
+    ) -> float:
+        from sandreg.geometry._gridjit import band_bottleneck
+
+        if free.size not in self._scratch:
+            self._scratch[free.size] = (
+                np.zeros(free.size, dtype=np.int8),
+                np.empty((3, free.size), dtype=np.int64),
+            )
+        mark, work = self._scratch[free.size]
+        return float(band_bottleneck(free, score, factor, through, a, b, self.step, mark, work))
+
+    def level(
+        self,
+        score: NDArray[np.floating],
+        start: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        *,
+        exact: bool = False,
+    ) -> float:
+        """A joining level of ``score`` (the map's shape, or coarser by a whole factor),
+        rounded up to a multiple of ``step`` (class docstring; ``exact``: the least);
+        -inf when the goal discs alone join, inf when the map does not join the goals."""
+        h, w = self.occupied.shape
+        sh = np.shape(score)
+        factor = h // sh[0] if len(sh) == 2 and sh[0] else 0
+        if len(sh) != 2 or factor < 1 or sh[0] * factor != h or sh[1] * factor != w:
+            raise ValueError(f"score shape {sh} does not tile the map's {self.occupied.shape}")
+        a, disc_a = self._end(np.asarray(start, np.float64))
+        b, disc_b = self._end(np.asarray(goal, np.float64))
+        if a is None or b is None:
+            return math.inf
+        s32 = np.ascontiguousarray(score, dtype=np.float32)
+        if factor > 1 and not exact:
+            blocks = self._whole_blocks(self.free, factor)
+            ca = (a // w // factor) * sh[1] + (a % w) // factor
+            cb = (b // w // factor) * sh[1] + (b % w) // factor
+            if blocks.flat[ca] and blocks.flat[cb]:
+                inside = self._disc_blocks(start, disc_a, factor) | self._disc_blocks(
+                    goal, disc_b, factor
+                )
+                found = self._search(blocks, s32, 1, inside, ca, cb)
+                if found < math.inf:
+                    return found
+        return self._search(self.free, s32, factor, disc_a | disc_b, a, b)
+
+    def _whole_blocks(self, mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
+        """The blocks of ``factor`` x ``factor`` pixels wholly inside ``mask``; the free
+        space's are kept."""
+        if mask is self.free and factor in self._blocks:
+            return self._blocks[factor]
+        h, w = mask.shape
+        blocks = np.ones((h // factor, w // factor), dtype=bool)
+        for dr in range(factor):
+            for dc in range(factor):
+                blocks &= mask[dr::factor, dc::factor]
+        if mask is self.free:
+            self._blocks[factor] = blocks
+        return blocks
+
+    def _disc_blocks(
+        self, point: NDArray[np.float64], disc: NDArray[np.bool_], factor: int
+    ) -> NDArray[np.bool_]:
+        key = (float(point[0]), float(point[1]), factor)
+        if key not in self._disc_cache:
+            self._disc_cache[key] = self._whole_blocks(disc, factor)
+        return self._disc_cache[key]
+
+
 REGION_PENALTY = 4.0
 """Cost factor of a step outside the region in :func:`region_path` (chosen in
 docs/MODEL.md: 3, 8 and 30 gave the same lengths to 0.1% on 420 test pairs)."""

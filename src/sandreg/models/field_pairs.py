@@ -8,7 +8,11 @@ predicted shortest-path distance ``f_i(x)`` to every pixel ``x``.  For a pair ``
 * the **promising region** is the geodesic band ``{x : f_i(x) + f_j(x) <= d_ij + w}`` with
   slack ``w = band_rel * d_ij + band_px``: the points through which a path at most ``w``
   longer than the predicted one passes.  It holds the goals, and it is joined whenever the
-  fields are right to within ``w / 2`` along the shortest path.
+  fields are right to within ``w / 2`` along the shortest path.  Where the fields are
+  further off than that, the band is cut at a door or a turn; so by default (``join``) the
+  band's level is raised, for that pair only, to ``w`` above the lowest level at which the
+  band joins the goals (:class:`sandreg.geometry.regions.BandLevels`): every band then joins
+  its goals whenever the map does, and is as tight as the fields allow.
 
 Then, as for the S&Reg network (:mod:`sandreg.models.pairs`), a pair's length is by default
 that of a real path kept to its region, measured by exact geometry.  M goals cost M network
@@ -29,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg.data.sample import GOAL_RADIUS_PX, Sample
+from sandreg.geometry.regions import BandLevels
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.models.pairs import _disc_window, check_lengths, finish_prediction
@@ -54,6 +59,8 @@ class FieldPairPredictor:
         band_rel, band_px: the band's slack (module docstring).
         lengths: ``region`` (default: a real path kept to the band) or ``field`` (the
             fields' reading ``d_ij``, raised to the straight line).
+        join: raise a band that does not join its goals to ``band_px`` above its lowest
+            joining level (module docstring); False keeps every band at the fixed slack.
     """
 
     name = "field"
@@ -66,6 +73,7 @@ class FieldPairPredictor:
         band_rel: float = BAND_REL,
         band_px: float = BAND_PX,
         lengths: str = "region",
+        join: bool = True,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
@@ -75,6 +83,7 @@ class FieldPairPredictor:
         self.batch_size = int(batch_size)
         self.band_rel, self.band_px = float(band_rel), float(band_px)
         self.lengths = "regression" if lengths == "field" else check_lengths(lengths)
+        self.join = bool(join)
 
     def forward_fields(self, x: NDArray[np.uint8]) -> NDArray[np.float32]:
         raise NotImplementedError
@@ -133,15 +142,32 @@ class FieldPairPredictor:
         f = self.input_size // fields.shape[-1]
         regions = np.empty((n, self.input_size, self.input_size), np.float32)
         for k in range(n):
-            band = self._band(fields[ia[k]], fields[ib[k]], lengths[k])
+            levels = BandLevels(samples[k].occupied) if self.join else None
+            band = self._band(
+                fields[ia[k]], fields[ib[k]], lengths[k], levels, goals[ia[k]], goals[ib[k]]
+            )
             regions[k] = np.repeat(np.repeat(band, f, axis=0), f, axis=1) if f > 1 else band
         return regions, lengths
 
     def _band(
-        self, fa: NDArray[np.float32], fb: NDArray[np.float32], length: float
+        self,
+        fa: NDArray[np.float32],
+        fb: NDArray[np.float32],
+        length: float,
+        levels: BandLevels | None,
+        a: NDArray[np.float64],
+        b: NDArray[np.float64],
     ) -> NDArray[np.bool_]:
-        """The geodesic band of a pair whose fields are ``fa``, ``fb`` (module docstring)."""
-        band: NDArray[np.bool_] = fa + fb <= length * (1.0 + self.band_rel) + self.band_px
+        """The geodesic band of a pair whose fields are ``fa``, ``fb`` and whose goals are
+        the network-frame points ``a``, ``b`` (module docstring); ``levels`` on the network
+        frame's map joins it (None: the fixed slack)."""
+        score = fa + fb
+        level = length * (1.0 + self.band_rel) + self.band_px
+        if levels is not None:
+            lowest = levels.level(score, a, b)
+            if math.isfinite(lowest) and lowest + self.band_px > level:
+                level = lowest + self.band_px
+        band: NDArray[np.bool_] = score <= level
         return band
 
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
@@ -168,8 +194,12 @@ class FieldPairPredictor:
         d_ba = _sample(fields, ib, net_pts[:, 0], cell)
         lengths = (d_ab + d_ba) / 2.0
         regions = np.empty((k, res, res), np.uint8)
+        levels = BandLevels(net_occ) if self.join else None
         for p in range(k):
-            regions[p] = np.where(self._band(fields[ia[p]], fields[ib[p]], lengths[p]), 255, 0)
+            band = self._band(
+                fields[ia[p]], fields[ib[p]], lengths[p], levels, net_pts[p, 0], net_pts[p, 1]
+            )
+            regions[p] = np.where(band, 255, 0)
         t3 = time.perf_counter()
         timings = {"render": t1 - t0, "inference": t2 - t1, "regions": t3 - t2}
         pred = finish_prediction(

@@ -203,7 +203,8 @@ class OpenVinoFieldPredictor(FieldPairPredictor):
         path: the ``.onnx`` file (default: the shipped ``field-compact-fp32.onnx``).
         batch_size: goals per forward pass.
         threads, precision: as :class:`OpenVinoPredictor`'s.
-        band_rel, band_px, lengths: as :class:`~sandreg.models.field_pairs.FieldPairPredictor`'s.
+        band_rel, band_px, lengths, join: as
+            :class:`~sandreg.models.field_pairs.FieldPairPredictor`'s.
     """
 
     name = "field"
@@ -218,12 +219,15 @@ class OpenVinoFieldPredictor(FieldPairPredictor):
         band_rel: float = BAND_REL,
         band_px: float = BAND_PX,
         lengths: str = "region",
+        join: bool = True,
     ) -> None:
         c = _OpenVinoGraph(path, "field", ("field",), threads, precision, batch_size)
         self.meta, self.config, self.threads = c.meta, c.config, c.threads
         self._output = c.outputs[0]
         self.graph = c
-        super().__init__(c.size, batch_size, band_rel=band_rel, band_px=band_px, lengths=lengths)
+        super().__init__(
+            c.size, batch_size, band_rel=band_rel, band_px=band_px, lengths=lengths, join=join
+        )
         self.path = c.path
         self.precision = c.precision
 

@@ -474,6 +474,8 @@ class SRegFieldPlanner(SRegPlanner):
             OpenVINO.
         band_rel, band_px: the geodesic band's slack
             (:class:`~sandreg.models.field_pairs.FieldPairPredictor`).
+        join_bands: raise a band the fields cut to ``band_px`` above its lowest joining
+            level (the predictor's ``join``; default True).
         batch_size, threads, lengths, predictor and the rest: as :class:`SRegPlanner`'s.
     """
 
@@ -487,6 +489,7 @@ class SRegFieldPlanner(SRegPlanner):
         lengths: str = "region",
         band_rel: float = BAND_REL,
         band_px: float = BAND_PX,
+        join_bands: bool = True,
         predictor: PairPredictor | None = None,
         k: float = 0.1,
         max_samples: int = 2000,
@@ -525,6 +528,7 @@ class SRegFieldPlanner(SRegPlanner):
         )
         self.weights = weights
         self.band_rel, self.band_px = float(band_rel), float(band_px)
+        self.join_bands = bool(join_bands)
 
     def load(self) -> float:
         with self._lock:
@@ -540,5 +544,6 @@ class SRegFieldPlanner(SRegPlanner):
                 band_rel=self.band_rel,
                 band_px=self.band_px,
                 lengths=self.lengths,
+                join=self.join_bands,
             )
             return time.perf_counter() - t0
