@@ -228,7 +228,6 @@ def band_bottleneck(
     nxt = work[0]
     stack = work[1]
     touched = work[2]
-    n_touched = 0
     sr, sc = start // w, start % w
     level = -1
     if not through[sr, sc]:

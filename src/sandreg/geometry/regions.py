@@ -192,7 +192,9 @@ class BandLevels:
             return math.inf
         s32 = np.ascontiguousarray(score, dtype=np.float32)
         if factor > 1 and not exact:
-            blocks = self._whole_blocks(self.free, factor)
+            if factor not in self._blocks:
+                self._blocks[factor] = _whole_blocks(self.free, factor)
+            blocks = self._blocks[factor]
             ca = (a // w // factor) * sh[1] + (a % w) // factor
             cb = (b // w // factor) * sh[1] + (b % w) // factor
             if blocks.flat[ca] and blocks.flat[cb]:
@@ -204,27 +206,23 @@ class BandLevels:
                     return found
         return self._search(self.free, s32, factor, disc_a | disc_b, a, b)
 
-    def _whole_blocks(self, mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
-        """The blocks of ``factor`` x ``factor`` pixels wholly inside ``mask``; the free
-        space's are kept."""
-        if mask is self.free and factor in self._blocks:
-            return self._blocks[factor]
-        h, w = mask.shape
-        blocks = np.ones((h // factor, w // factor), dtype=bool)
-        for dr in range(factor):
-            for dc in range(factor):
-                blocks &= mask[dr::factor, dc::factor]
-        if mask is self.free:
-            self._blocks[factor] = blocks
-        return blocks
-
     def _disc_blocks(
         self, point: NDArray[np.float64], disc: NDArray[np.bool_], factor: int
     ) -> NDArray[np.bool_]:
         key = (float(point[0]), float(point[1]), factor)
         if key not in self._disc_cache:
-            self._disc_cache[key] = self._whole_blocks(disc, factor)
+            self._disc_cache[key] = _whole_blocks(disc, factor)
         return self._disc_cache[key]
+
+
+def _whole_blocks(mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
+    """The blocks of ``factor`` x ``factor`` pixels wholly inside ``mask``."""
+    h, w = mask.shape
+    blocks = np.ones((h // factor, w // factor), dtype=bool)
+    for dr in range(factor):
+        for dc in range(factor):
+            blocks &= mask[dr::factor, dc::factor]
+    return blocks
 
 
 REGION_PENALTY = 4.0

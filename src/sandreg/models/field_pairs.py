@@ -36,7 +36,7 @@ from sandreg.data.sample import GOAL_RADIUS_PX, Sample
 from sandreg.geometry.regions import BandLevels
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.models.pairs import _disc_window, check_lengths, finish_prediction
+from sandreg.models.pairs import _disc_window, check_lengths, finish_prediction, pairs_array
 from sandreg.planners.predictor import PairPrediction
 
 BAND_REL = 0.1
@@ -173,9 +173,7 @@ class FieldPairPredictor:
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs, from one
         field per distinct goal."""
-        pts = np.asarray(pairs, dtype=np.float64)
-        if pts.ndim != 3 or pts.shape[1:] != (2, 2):
-            raise ValueError(f"pairs must have shape (K, 2, 2), got {pts.shape}")
+        pts = pairs_array(pairs)
         t0 = time.perf_counter()
         size = self.input_size
         frame = NetworkFrame.fit(occupancy.shape, size)

@@ -265,9 +265,7 @@ class NetworkPairPredictor:
         come out long); a pair that is not joined keeps the regression head's length.  A
         length is never below its pair's straight-line distance (:func:`at_least_straight`).
         """
-        pts = np.asarray(pairs, dtype=np.float64)
-        if pts.ndim != 3 or pts.shape[1:] != (2, 2):
-            raise ValueError(f"pairs must have shape (K, 2, 2), got {pts.shape}")
+        pts = pairs_array(pairs)
         t0 = time.perf_counter()
         size = self.input_size
         frame = NetworkFrame.fit(occupancy.shape, size)
@@ -305,6 +303,14 @@ class NetworkPairPredictor:
             self.lengths,
             timings,
         )
+
+
+def pairs_array(pairs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``pairs`` as a ``(K, 2, 2)`` float array (map-frame points), or a ValueError."""
+    pts = np.asarray(pairs, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[1:] != (2, 2):
+        raise ValueError(f"pairs must have shape (K, 2, 2), got {pts.shape}")
+    return pts
 
 
 def finish_prediction(
