@@ -46,6 +46,9 @@ def compile_kernels() -> float:
     from sandreg.geometry.fields import geodesic_field
 
     geodesic_field(grid, goals[0])  # the distance fields' kernel
+    from sandreg.geometry.regions import load_band_kernels
+
+    load_band_kernels()  # the field bands' (sreg-field)
     _oracle_kernels(occ, goals)
     return time.perf_counter() - t0
 

@@ -325,6 +325,7 @@ CASES: list[tuple[list[str], str]] = [
     ([*BSR, "--many-goals", "1"], "--many-goals"),
     ([*BSR, "--many-goals", "201"], "--many-goals"),
     ([*BSR, "--many-goals", "nan"], "--many-goals"),
+    ([*BSR, "--many-goals-runs", "0"], "--many-goals-runs"),
     (["bench", "sreg", "--json", "{dir}"], "empty"),
     (["bench", "sreg", "--json", "{file}/b.json"], "notes.txt"),
     # bench paper

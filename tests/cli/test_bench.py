@@ -190,3 +190,29 @@ def test_bench_inference_names_a_missing_runtime(monkeypatch, capsys, tmp_path) 
     assert main([*args, "--no-busy", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())["rows"]
     assert [r["runtime"] for r in rows] == ["onnx"]
+
+
+def test_bench_sreg_many_goals_runs_whole_processes_and_takes_medians(tiny_field_onnx) -> None:
+    """The many-goals case: each planner as whole ``sandreg plan`` processes, interleaved,
+    its figures the medians of the runs, each run kept."""
+    from sandreg.bench.sreg import bench_sreg, format_table
+
+    doc = bench_sreg(
+        ["simple"],
+        seeds=1,
+        many_goals=4,
+        many_goals_runs=2,
+        field=True,
+        field_weights=str(tiny_field_onnx),
+    )
+    assert doc["settings"]["many_goals_runs"] == 2
+    for key in ("many_goals", "many_goals_field"):
+        mg = doc[key]
+        assert mg["runs"] == len(mg["each"]) == 2 and mg["pairs"] == 6 and mg["success"]
+        walls = sorted(r["wall_s"] for r in mg["each"])
+        assert mg["wall_s"] == pytest.approx(sum(walls) / 2)  # (the median of two)
+        infer = [r["timings"]["inference"] for r in mg["each"]]
+        assert mg["timings"]["inference"] == pytest.approx(sum(infer) / 2) and min(infer) > 0
+    assert doc["many_goals_field"]["timings"]["regions"] > 0
+    table = format_table(doc)
+    assert "(medians of 2 processes)" in table and "4 goals: sreg-field's inference is" in table

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sandreg.data.generate import GeneratorConfig, make_sample
-from sandreg.data.sample import GOAL_RADIUS_PX, band_mask, render_input
+from sandreg.data.sample import GOAL_RADIUS_PX, band_mask, disc_mask, disc_window, render_input
 from sandreg.errors import RegistryError
 from sandreg.geometry import path_free, path_length, shortest_path
 from sandreg.maps.families import generate_map, list_families
@@ -70,6 +70,23 @@ def test_render_input_colours() -> None:
     assert tuple(img[:, 20, 20]) == (0, 0, 255)
     assert tuple(img[:, 1, 1]) == (0, 0, 0)
     assert tuple(img[:, 30, 2]) == (255, 255, 255)
+
+
+def test_disc_mask_is_every_pixel_centre_within_the_radius() -> None:
+    """The disc is measured in a window around its centre: the same pixels as measuring
+    every pixel centre of the grid, at the edges, off the grid and for odd radii."""
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        shape = (int(rng.integers(1, 30)), int(rng.integers(1, 30)))
+        centre = rng.uniform(-8, 38, 2)
+        radius = float(rng.choice([0.0, 0.5, 1.5, 3.0, 5.7, 40.0, np.inf, np.nan, -1.0]))
+        if rng.random() < 0.05:
+            centre[0] = np.nan
+        ys, xs = np.mgrid[0 : shape[0], 0 : shape[1]]
+        want = np.hypot(xs + 0.5 - centre[0], ys + 0.5 - centre[1]) <= radius
+        assert np.array_equal(disc_mask(shape, centre, radius), want)
+        rows, cols, disc = disc_window(shape, centre, radius)
+        assert np.array_equal(want[rows, cols], disc) and want.sum() == disc.sum()
 
 
 def test_band_mask_width() -> None:

@@ -275,3 +275,68 @@ def test_band_levels_over_whole_blocks_and_a_door_narrower_than_a_block() -> Non
     fine = np.kron(score, np.ones((2, 2)))
     assert region_joins(occ, fine <= 40.0, a, b, 3.0)
     assert not region_joins(occ, fine < 40.0, a, b, 3.0)
+
+
+@pytest.mark.parametrize("factor", [1, 2])
+def test_pair_levels_many_at_once_floors_and_high_scores(factor: int) -> None:
+    """Many pairs at once (on threads, each pair's score never built) give each pair's own
+    level, a level at which the band joins, never below the exact least: through doors
+    narrower than a block (the pixel pass), from goals beside walls (whose own block is
+    not whole), inside an obstacle, between walled-off rooms, with inf scores and two
+    goals on one point.  A floor turns exactly the levels at or below it into -inf, and
+    scores far above 1024 steps give the same levels shifted."""
+    from sandreg.geometry.regions import BandLevels, band_masks
+
+    rng = np.random.default_rng(factor)
+    occ = ndimage.binary_opening(rng.random((64, 64)) < 0.4, iterations=1)
+    occ[:, 29:35] = True  # a thick wall
+    occ[10:11, 29:35] = False  # a 1 px door: no whole 2x2 block passes it
+    occ[40:46, 29:35] = False
+    occ[:, 56] = True  # a walled-off strip
+    occ[20:23, 58:63] = False
+    free = np.argwhere(~occ)
+    pts = free[rng.choice(len(free), 13, replace=False), ::-1] + 0.5
+    beside = np.argwhere(~occ[:, :-1] & occ[:, 1:])  # a free pixel left of a wall
+    inside = [[32.0, 20.5], [60.5, 21.5]]  # deep in the wall, in the strip
+    pts = np.vstack([pts, beside[len(beside) // 2, ::-1] + 0.5, inside])
+    pts[3] = pts[2]  # two goals on one point
+    g = len(pts)
+    fields = rng.integers(0, 50, (g, 64 // factor, 64 // factor)).astype(np.float32)
+    fields[5, :4, :4] = np.inf
+    ia, ib = np.triu_indices(g, 1)
+    levels = BandLevels(occ, radius=2.5, step=0.5)
+    got = levels.pair_levels(fields, pts, ia, ib)
+    one = [
+        BandLevels(occ, radius=2.5).pair_levels(fields, pts, ia[p : p + 1], ib[p : p + 1])
+        for p in range(len(ia))
+    ]
+    assert np.array_equal(got, np.concatenate(one))
+    assert np.isposinf(got).any() and np.isfinite(got).sum() > len(got) // 3
+    assert np.array_equal(levels.pair_levels(fields, pts, ia, ib), got)  # scratch clean
+    exact = levels.pair_levels(fields, pts, ia, ib, exact=True)
+    assert np.all(got >= exact) and np.array_equal(np.isposinf(got), np.isposinf(exact))
+    fine = np.kron(fields, np.ones((1, factor, factor))) if factor > 1 else fields
+    for p in np.flatnonzero(np.isfinite(got)):
+        band = fine[ia[p]] + fine[ib[p]]
+        assert region_joins(occ, band <= got[p], pts[ia[p]], pts[ib[p]], 2.5)
+        assert region_joins(occ, band <= exact[p], pts[ia[p]], pts[ib[p]], 2.5)
+        if np.isfinite(exact[p]):  # (-inf: the discs alone join)
+            assert not region_joins(occ, band <= exact[p] - 0.5, pts[ia[p]], pts[ib[p]], 2.5)
+    floors = rng.uniform(0, 100, len(ia))
+    floored = levels.pair_levels(fields, pts, ia, ib, floors=floors)
+    assert np.array_equal(floored, np.where(got <= floors, -np.inf, got))
+    high = levels.pair_levels(fields + 700, pts, ia, ib)  # buckets past the first 1024
+    assert np.array_equal(high, np.where(np.isfinite(got), got + 1400, got))
+    bands = band_masks(fields, ia, ib, got)
+    for p in range(len(ia)):
+        assert np.array_equal(bands[p] == 255, (fields[ia[p]] + fields[ib[p]]) <= got[p])
+    assert set(np.unique(bands)) <= {0, 255}
+    with pytest.raises(ValueError, match="does not tile"):
+        levels.pair_levels(fields[:, :7, :7], pts, ia, ib)
+    with pytest.raises(ValueError, match="one field per point"):
+        levels.pair_levels(fields[:3], pts, ia, ib)
+    with pytest.raises(ValueError, match="index the points"):
+        levels.pair_levels(fields, pts, ia, ib + g)
+    with pytest.raises(ValueError, match="one floor per pair"):
+        levels.pair_levels(fields, pts, ia, ib, floors=floors[:3])
+    assert levels.pair_levels(fields, pts, ia[:0], ib[:0]).shape == (0,)

@@ -67,10 +67,13 @@ def bench_sreg(
     many_goals: int = 50,
     field: bool = False,
     field_weights: str | None = None,
+    many_goals_runs: int = 3,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """``field``: also the ``sreg-field`` planner (variant ``field``, with
-    ``field_weights``, default the shipped field network), side by side."""
+    ``field_weights``, default the shipped field network), side by side.  The
+    ``many_goals`` case runs ``many_goals_runs`` whole processes of each planner,
+    interleaved; its figures are their medians (peak memory: the largest)."""
     from sandreg.planners import plan_tour
     from sandreg.planners.sreg import SRegFieldPlanner, SRegPlanner
 
@@ -132,23 +135,48 @@ def bench_sreg(
             Image.fromarray(np.where(occ, 0, 255).astype(np.uint8)).save(Path(tmp) / "m.png")
             spec = ";".join(f"{x},{y}" for x, y in goals)
             out = str(Path(tmp) / "many.json")
-            for key, more in (("many_goals", []), ("many_goals_field", field_args)):
-                if key == "many_goals_field" and not field:
-                    continue
-                args = ["plan", "--map", "m.png", "--goals", spec, "--json", out, *more]
-                proc = _process(args, tmp)
-                doc = json.loads(Path(out).read_text())
+            cases: list[tuple[str, list[str]]] = [("many_goals", [])] + (
+                [("many_goals_field", field_args)] if field else []
+            )
+            done: dict[str, list[dict[str, Any]]] = {key: [] for key, _ in cases}
+            for _ in range(many_goals_runs):  # interleaved: load drifts hit both alike
+                for key, more in cases:
+                    args = ["plan", "--map", "m.png", "--goals", spec, "--json", out, *more]
+                    proc = _process(args, tmp)
+                    doc = json.loads(Path(out).read_text())
+                    done[key].append(
+                        {
+                            "success": doc["success"],
+                            "timings": doc["timings"],
+                            "fallback_legs": sum(1 for x in doc["leg_records"] if x["fallback"]),
+                            **proc,
+                        }
+                    )
+                if progress:
+                    progress(f"{many_goals} goals, run {len(done['many_goals'])}")
+            for key, runs_ in done.items():
                 extra[key] = {
                     "goals": many_goals,
                     "pairs": many_goals * (many_goals - 1) // 2,
-                    "success": doc["success"],
-                    "timings": doc["timings"],
-                    "fallback_legs": sum(1 for x in doc["leg_records"] if x["fallback"]),
-                    **proc,
+                    "runs": len(runs_),
+                    "success": all(r["success"] for r in runs_),
+                    "timings": {
+                        k: _median([r["timings"].get(k) for r in runs_])
+                        for k in runs_[0]["timings"]
+                    },
+                    "fallback_legs": max(r["fallback_legs"] for r in runs_),
+                    **{k: _median([r[k] for r in runs_]) for k in ("wall_s", "cpu_s")},
+                    "peak_rss_mib": max(r["peak_rss_mib"] for r in runs_),
+                    "each": runs_,
                 }
     return {
         "benchmark": "sreg",
-        "settings": {"scenarios": scenarios, "seeds": seeds, "processes": processes},
+        "settings": {
+            "scenarios": scenarios,
+            "seeds": seeds,
+            "processes": processes,
+            "many_goals_runs": many_goals_runs,
+        },
         "machine": {
             "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(),
@@ -230,6 +258,7 @@ def format_table(doc: dict[str, Any]) -> str:
                 f"{who}: {mg['goals']} goals ({mg['pairs']} pairs) on a 256 px map: success "
                 f"{mg['success']}, process {mg['wall_s']:.2f} s wall, peak RSS "
                 f"{mg['peak_rss_mib']:.0f} MiB, inference {mg['timings']['inference']:.2f} s"
+                f" (medians of {mg.get('runs', 1)} processes)"
             )
     rows = {(r["scenario"], r["variant"]): r for r in doc["rows"]}
     for (scenario, variant), r in rows.items():

@@ -55,6 +55,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="goals of the memory case (0: skip)",
     )
     sr.add_argument(
+        "--many-goals-runs",
+        type=COUNT,
+        default=3,
+        help="whole processes of each planner for that case, interleaved (medians; 3)",
+    )
+    sr.add_argument(
         "--field",
         action="store_true",
         help="also the sreg-field planner (a distance field per goal), side by side",
@@ -222,6 +228,7 @@ def _sreg(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         processes=not args.no_processes,
         many_goals=args.many_goals,
+        many_goals_runs=args.many_goals_runs,
         field=args.field,
         field_weights=args.field_weights,
         progress=lambda s: print(f"  {s}", file=sys.stderr),

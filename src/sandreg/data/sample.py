@@ -7,6 +7,7 @@ space, black obstacles, the start a red disc and the goal a blue disc (paper Fig
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,8 +87,28 @@ def disc_mask(
     shape: tuple[int, int], centre: NDArray[np.float64], radius: float
 ) -> NDArray[np.bool_]:
     """Pixels whose centre lies within ``radius`` of ``centre``."""
-    x, y = _pixel_centres(shape)
-    return np.hypot(x - centre[0], y - centre[1]) <= radius
+    mask = np.zeros(shape, dtype=bool)
+    rows, cols, disc = disc_window(shape, centre, radius)
+    mask[rows, cols] = disc
+    return mask
+
+
+def disc_window(
+    shape: tuple[int, int], centre: NDArray[np.float64], radius: float
+) -> tuple[slice, slice, NDArray[np.bool_]]:
+    """:func:`disc_mask` as the window of the pixels that can hold it and the mask there:
+    ``disc_mask(shape, centre, radius)[rows, cols] == disc``, False outside."""
+    h, w = shape
+    cx, cy, r = float(centre[0]), float(centre[1]), float(radius)
+    if not math.isfinite(cx + cy + r):  # (the whole grid, measured)
+        x, y = _pixel_centres(shape)
+        return slice(0, h), slice(0, w), np.hypot(x - cx, y - cy) <= r
+    r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))
+    c0, c1 = max(0, math.floor(cx - r - 1)), min(w, math.ceil(cx + r + 1))
+    if r0 >= r1 or c0 >= c1:
+        return slice(0, 0), slice(0, 0), np.zeros((0, 0), bool)
+    ys, xs = np.mgrid[r0:r1, c0:c1]
+    return slice(r0, r1), slice(c0, c1), np.hypot(xs + 0.5 - cx, ys + 0.5 - cy) <= r
 
 
 def render_input(

@@ -1,5 +1,6 @@
-"""Numba kernel of :func:`sandreg.geometry.regions.region_path`: A* over free pixel centres
-(8 neighbours, no corner cutting) with a cost factor for pixels outside a preferred mask."""
+"""Numba kernels of :mod:`sandreg.geometry.regions`: the A* of :func:`region_path` over free
+pixel centres (8 neighbours, no corner cutting) with a cost factor for pixels outside a
+preferred mask; grid distances; and the bands' joining levels (:class:`BandLevels`)."""
 
 from __future__ import annotations
 
@@ -198,83 +199,198 @@ def _bucket(x: float, step: float) -> int:
     return k if k > 0 else 0
 
 
-@njit(cache=True)
-def band_bottleneck(
+@njit(cache=True, nogil=True)
+def pair_band_levels(
     free: np.ndarray,
-    score: np.ndarray,
+    fields: np.ndarray,
     factor: int,
-    through: np.ndarray,
-    start: int,
-    goal: int,
+    ia: np.ndarray,
+    ib: np.ndarray,
+    thr_ptr: np.ndarray,
+    thr: np.ndarray,
+    targets: np.ndarray,
+    src_ptr: np.ndarray,
+    src: np.ndarray,
+    aims: np.ndarray,
     step: float,
+    floors: np.ndarray,
+    out: np.ndarray,
+    which: np.ndarray,
+    lo: int,
+    hi: int,
+    mark: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """:func:`band_level` for the pairs ``p = which[q]``, ``lo <= q < hi``, written to
+    ``out[p]``: from goal ``a = ia[p]`` to goal ``b = ib[p]``, the score
+    ``fields[a] + fields[b]``, the through cells ``thr[thr_ptr[g]:thr_ptr[g + 1]]`` of
+    both, the sources ``src[src_ptr[a]:src_ptr[a + 1]]`` and the targets ``targets[b]``
+    (aiming at ``aims[b]``), the floor ``floors[p]``.  Inf for a goal with no source."""
+    for q in range(lo, hi):
+        p = which[q]
+        a, b = ia[p], ib[p]
+        if src_ptr[a] == src_ptr[a + 1] or src_ptr[b] == src_ptr[b + 1]:
+            out[p] = np.inf
+            continue
+        out[p] = band_level(
+            free,
+            fields[a],
+            fields[b],
+            factor,
+            thr[thr_ptr[a] : thr_ptr[a + 1]],
+            thr[thr_ptr[b] : thr_ptr[b + 1]],
+            src[src_ptr[a] : src_ptr[a + 1]],
+            targets[b],
+            aims[b],
+            step,
+            floors[p],
+            mark,
+            work,
+        )
+
+
+@njit(cache=True, nogil=True)
+def draw_bands(
+    fields: np.ndarray,
+    ia: np.ndarray,
+    ib: np.ndarray,
+    levels: np.ndarray,
+    out: np.ndarray,
+    lo: int,
+    hi: int,
+) -> None:
+    """``out[p] = 255`` where ``fields[ia[p]] + fields[ib[p]]`` (float32) is at most
+    ``levels[p]``, else 0, for ``lo <= p < hi``."""
+    rows, cols = fields.shape[1], fields.shape[2]
+    for p in range(lo, hi):
+        fa, fb, level = fields[ia[p]], fields[ib[p]], levels[p]
+        for r in range(rows):
+            for c in range(cols):
+                out[p, r, c] = 255 if np.float32(fa[r, c] + fb[r, c]) <= level else 0
+
+
+_SEEN = 1  # mark bits: seen (in a bucket or searched), searched, a through cell
+_SEARCHED = 2
+_THROUGH = 4
+
+
+@njit(cache=True, nogil=True)
+def band_level(
+    free: np.ndarray,
+    fa: np.ndarray,
+    fb: np.ndarray,
+    factor: int,
+    through_a: np.ndarray,
+    through_b: np.ndarray,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    aim: int,
+    step: float,
+    floor: float,
     mark: np.ndarray,
     work: np.ndarray,
 ) -> float:
-    """The least level ``k * step`` (``k`` a whole number) such that the free pixels of
-    score at most that level, plus the ``through`` pixels, join ``start`` to ``goal``
-    4-connected: at most ``step`` above the exact least level; -inf when the ``through``
-    pixels alone join them, inf when no free path does.
+    """The least level ``k * step`` (``k`` a whole number) such that the free cells of
+    score ``fa + fb`` (float32) at most that level, plus the through cells ``through_a``
+    and ``through_b`` (flat indices), join a cell of ``sources`` (flat indices) to one of
+    ``targets``, 4-connected: at most ``step`` above the exact least level; -inf when the
+    through cells alone join them, or when the level is at most ``floor``; inf when no
+    free path does.
 
-    Pixel ``(r, c)`` of ``free`` ``(H, W)`` has score ``score[r // factor, c // factor]``
-    (a coarser grid's value over each block of ``factor`` x ``factor`` pixels); a pixel of
-    score +inf or NaN is in no band, so is never passed (unless ``through``).  A flood
-    fill that raises its level one bucket of width ``step`` at a time (a bottleneck
-    Dijkstra on a bucket queue): every pixel below the answer is visited once, with no
-    heap.  Scratch: ``mark`` ``(H * W,)`` int8, all 0 on entry and on return; ``work``
-    ``(3, H * W)`` int64.
+    Cell ``(r, c)`` of ``free`` ``(H, W)`` has score ``fa[r // factor, c // factor] +
+    fb[...]`` (a coarser grid's value over each block of ``factor`` x ``factor`` cells); a
+    cell of score +inf or NaN is in no band, so is never passed (unless through).  A
+    flood fill that raises its level one bucket of width ``step`` at a time (a bottleneck
+    Dijkstra on a bucket queue): every cell below the answer is visited once, with no
+    heap.  The buckets up to ``floor`` are searched as one, trying the step towards the
+    cell ``aim`` first, so a pair that joins below the floor is done at the first path
+    found instead of after every lower level was ruled out.  Scratch: ``mark``
+    ``(H * W,)`` int8, all 0 on entry and on return; ``work`` ``(3, H * W)`` int64.
     """
     h, w = free.shape
-    heads = np.full(1024, -1, dtype=np.int64)  # bucket k: pixels of level k, linked by nxt
+    # flat views: a cell's index is its offset in each
+    free_, tg = free.reshape(-1), targets.reshape(-1)
+    fa_, fb_ = fa.reshape(-1), fb.reshape(-1)
+    fw = fa.shape[1]
+    heads = np.full(1024, -1, dtype=np.int64)  # bucket k: cells of level k, linked by nxt
     nxt = work[0]
     stack = work[1]
     touched = work[2]
-    sr, sc = start // w, start % w
-    level = -1
-    if not through[sr, sc]:
-        level = _bucket(score[sr // factor, sc // factor], step)
-        if level == -2:
-            return np.inf
-    mark[start] = 2
-    touched[0] = start
-    n_touched = 1
-    stack[0] = start
-    top = 1
-    out = np.inf
-    found = start == goal
-    while not found:
+    for i in range(len(through_a)):
+        mark[through_a[i]] = _THROUGH
+    for i in range(len(through_b)):
+        mark[through_b[i]] = _THROUGH
+    gr, gc = aim // w, aim % w
+    cap = -1  # the buckets up to cap are one level
+    if floor >= 0 and floor < np.inf:
+        cap = int(np.floor(floor / step))
+    # the sources: the lowest open the search, the others wait in their buckets
+    none = 1 << 62
+    level = none
+    for i in range(len(sources)):
+        ku = _cell_bucket(fa_, fb_, factor, fw, mark, sources[i], w, step)
+        if ku != -2:
+            level = min(level, ku)
+    top = 0
+    n_touched = 0
+    found = False
+    if level != none:
+        level = max(level, cap)
+        for i in range(len(sources)):
+            u = sources[i]
+            if mark[u] & _SEEN:
+                continue
+            ku = _cell_bucket(fa_, fb_, factor, fw, mark, u, w, step)
+            if ku == -2:
+                continue
+            touched[n_touched] = u
+            n_touched += 1
+            if ku <= level:
+                mark[u] |= _SEEN | _SEARCHED
+                stack[top] = u
+                top += 1
+                found = found or tg[u]
+            else:
+                mark[u] |= _SEEN
+                heads = _into_bucket(heads, nxt, u, ku)
+    while level != none and not found:
         while top > 0 and not found:
             top -= 1
             u = stack[top]
             ur, uc = u // w, u % w
+            # the step towards the aim pushed last, so tried first
+            dr, dc = gr - ur, gc - uc
+            sr, sc = (1 if dr >= 0 else -1), (1 if dc >= 0 else -1)
+            rows_first = abs(dr) >= abs(dc)
             for k in range(4):
-                vr = ur + (1 if k == 0 else -1 if k == 1 else 0)
-                vc = uc + (1 if k == 2 else -1 if k == 3 else 0)
-                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
+                if rows_first:
+                    vr = ur + (-sr if k == 1 else sr if k == 3 else 0)
+                    vc = uc + (-sc if k == 0 else sc if k == 2 else 0)
+                else:
+                    vr = ur + (-sr if k == 0 else sr if k == 2 else 0)
+                    vc = uc + (-sc if k == 1 else sc if k == 3 else 0)
+                if vr < 0 or vr >= h or vc < 0 or vc >= w:
                     continue
                 v = vr * w + vc
-                if mark[v] == 2:
+                mv = mark[v]
+                if mv & _SEARCHED or not free_[v]:
                     continue
-                kv = -1 if through[vr, vc] else _bucket(score[vr // factor, vc // factor], step)
+                kv = _cell_bucket(fa_, fb_, factor, fw, mark, v, w, step)
                 if kv == -2:
                     continue
-                if mark[v] == 0:
+                if not mv & _SEEN:
                     touched[n_touched] = v
                     n_touched += 1
                 if kv <= level:
-                    mark[v] = 2
+                    mark[v] = mv | _SEEN | _SEARCHED
                     stack[top] = v
                     top += 1
-                    if v == goal:
+                    if tg[v]:
                         found = True
                         break
-                elif mark[v] == 0:
-                    mark[v] = 1
-                    if kv >= heads.shape[0]:
-                        grown = np.full(max(2 * heads.shape[0], kv + 1), -1, dtype=np.int64)
-                        grown[: heads.shape[0]] = heads
-                        heads = grown
-                    nxt[v] = heads[kv]
-                    heads[kv] = v
+                elif not mv & _SEEN:
+                    mark[v] = mv | _SEEN
+                    heads = _into_bucket(heads, nxt, v, kv)
         if found:
             break
         level += 1
@@ -285,15 +401,52 @@ def band_bottleneck(
         v = heads[level]
         heads[level] = -1
         while v >= 0:
-            if mark[v] == 1:
-                mark[v] = 2
+            if not mark[v] & _SEARCHED:
+                mark[v] |= _SEARCHED
                 stack[top] = v
                 top += 1
-                if v == goal:
-                    found = True
+                found = found or tg[v]
             v = nxt[v]
+    out = np.inf
     if found:
-        out = -np.inf if level < 0 else level * step
+        out = -np.inf if level <= cap else level * step
     for k in range(n_touched):
         mark[touched[k]] = 0
+    for i in range(len(through_a)):
+        mark[through_a[i]] = 0
+    for i in range(len(through_b)):
+        mark[through_b[i]] = 0
     return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cell_bucket(
+    fa: np.ndarray,
+    fb: np.ndarray,
+    factor: int,
+    fw: int,
+    mark: np.ndarray,
+    v: int,
+    w: int,
+    step: float,
+) -> int:
+    """Cell ``v``'s bucket (flat arrays; ``w`` the grid's width, ``fw`` the fields'): -1
+    for a through cell (``mark``), else its score's (:func:`_bucket`)."""
+    if mark[v] & _THROUGH:
+        return -1
+    i = v
+    if factor != 1:
+        i = (v // w // factor) * fw + (v % w) // factor
+    return _bucket(np.float32(fa[i] + fb[i]), step)
+
+
+@njit(cache=True, nogil=True)
+def _into_bucket(heads: np.ndarray, nxt: np.ndarray, v: int, k: int) -> np.ndarray:
+    """Link cell ``v`` into bucket ``k`` (growing ``heads`` when needed); the heads."""
+    if k >= heads.shape[0]:
+        grown = np.full(max(2 * heads.shape[0], k + 1), -1, dtype=np.int64)
+        grown[: heads.shape[0]] = heads
+        heads = grown
+    nxt[v] = heads[k]
+    heads[k] = v
+    return heads

@@ -10,13 +10,18 @@ so the region always joins its goals when the map does.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sandreg._kernels import kernels
-from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask
+from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, disc_window
+from sandreg.geometry.oracle import _threads
 
 
 def _cell(free: NDArray[np.bool_], point: NDArray[np.float64], radius: float) -> int | None:
@@ -107,27 +112,30 @@ def connect_region(
 
 
 class BandLevels:
-    """A low level at which a score map's band joins two goals, on one map.
+    """Low levels at which score maps' bands join pairs of goals, on one map.
 
     For a score ``s`` over the map's pixels (e.g. ``f_i + f_j`` for two distance fields),
-    the bands ``{s <= t}`` grow with ``t``; :meth:`level` finds a ``t`` at which the band
+    the bands ``{s <= t}`` grow with ``t``; a joining level is a ``t`` at which the band
     plus the two goal discs joins the goals through free pixels, 4-connected: the check of
     :func:`region_joins`, so ``region_joins(occupied, s <= t, start, goal)`` holds for
-    every ``t >= level``.  With ``exact`` it is the least such ``t``.
+    every ``t`` at or above it.  The exact search gives the least such ``t``.
 
     A score coarser than the map by a whole factor ``f`` (each value covers a block of
     ``f`` x ``f`` pixels, as a half-resolution network's) is searched first over the
-    blocks that are wholly free: ``f * f`` times fewer cells, and a path of such
-    blocks is a path of their pixels, so the level found there joins the band too.  It is
-    the least over paths of whole blocks, so a passage narrower than a block can leave it
-    higher than the least; where no path of whole blocks exists, the pixels are searched.
+    blocks that are wholly free: ``f * f`` times fewer cells, and a path of such blocks is
+    a path of their pixels, so the level found there joins the band too.  Such a path
+    starts at any whole block holding a pixel of the start's disc that the disc's free
+    pixels join to the start (so a goal beside a wall needs no block of its own), and ends
+    at such a block of the goal.  It is the least over those paths, so a passage narrower
+    than a block can leave it higher than the least; where no such path exists, the
+    pixels are searched.
 
-    The level is found to within ``step`` (rounded up, so the band at it still joins).
+    Levels are found to within ``step`` (rounded up, so the band at one still joins).
 
     Args:
         occupied: ``(H, W)`` bool grid.
         radius: the goal discs' radius (pixels).
-        step: the level's resolution (score units).
+        step: the levels' resolution (score units).
     """
 
     def __init__(
@@ -139,36 +147,8 @@ class BandLevels:
         self.occupied = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
         self.free = ~self.occupied
         self.radius = float(radius)
-        self._scratch: dict[int, tuple[NDArray[np.int8], NDArray[np.int64]]] = {}
         self._blocks: dict[int, NDArray[np.bool_]] = {}
-        self._disc_cache: dict[tuple[float, float, int], NDArray[np.bool_]] = {}
-        self._ends: dict[tuple[float, float], tuple[int | None, NDArray[np.bool_]]] = {}
-
-    def _end(self, point: NDArray[np.float64]) -> tuple[int | None, NDArray[np.bool_]]:
-        key = (float(point[0]), float(point[1]))
-        if key not in self._ends:
-            disc = disc_mask(self.occupied.shape, point, self.radius) & self.free
-            self._ends[key] = (_cell(self.free, point, self.radius), disc)
-        return self._ends[key]
-
-    def _search(
-        self,
-        free: NDArray[np.bool_],
-        score: NDArray[np.float32],
-        factor: int,
-        through: NDArray[np.bool_],
-        a: int,
-        b: int,
-    ) -> float:
-        from sandreg.geometry._gridjit import band_bottleneck
-
-        if free.size not in self._scratch:
-            self._scratch[free.size] = (
-                np.zeros(free.size, dtype=np.int8),
-                np.empty((3, free.size), dtype=np.int64),
-            )
-        mark, work = self._scratch[free.size]
-        return float(band_bottleneck(free, score, factor, through, a, b, self.step, mark, work))
+        self._ends: dict[tuple[float, float], _End] = {}
 
     def level(
         self,
@@ -181,38 +161,293 @@ class BandLevels:
         """A joining level of ``score`` (the map's shape, or coarser by a whole factor),
         rounded up to a multiple of ``step`` (class docstring; ``exact``: the least);
         -inf when the goal discs alone join, inf when the map does not join the goals."""
+        if np.ndim(score) != 2:
+            raise ValueError(f"score shape {np.shape(score)} does not tile the map's")
+        fields = np.stack([score, np.zeros_like(score)]).astype(np.float32)  # (s + 0 == s)
+        points = np.array([start, goal], dtype=np.float64)
+        one = np.zeros(1, np.intp)
+        return float(self.pair_levels(fields, points, one, one + 1, exact=exact)[0])
+
+    def pair_levels(
+        self,
+        fields: NDArray[np.float32],
+        points: NDArray[np.float64],
+        ia: NDArray[np.intp],
+        ib: NDArray[np.intp],
+        *,
+        floors: NDArray[np.float64] | None = None,
+        exact: bool = False,
+    ) -> NDArray[np.float64]:
+        """Joining levels (as :meth:`level`'s) for many pairs at once, on threads: for
+        pair ``p``, of the score ``fields[ia[p]] + fields[ib[p]]`` (float32 sums, never
+        built) from ``points[ia[p]]`` to ``points[ib[p]]``.
+
+        ``fields`` ``(G, R, R)`` is one score per point of ``points`` ``(G, 2)``, tiling
+        the map as :meth:`level`'s score does.  With ``floors``, a pair whose level is at
+        most ``floors[p]`` gets -inf: the search stops at the first path it finds below
+        the floor (most pairs of good fields) instead of ruling out each lower level."""
         h, w = self.occupied.shape
-        sh = np.shape(score)
-        factor = h // sh[0] if len(sh) == 2 and sh[0] else 0
-        if len(sh) != 2 or factor < 1 or sh[0] * factor != h or sh[1] * factor != w:
-            raise ValueError(f"score shape {sh} does not tile the map's {self.occupied.shape}")
-        a, disc_a = self._end(np.asarray(start, np.float64))
-        b, disc_b = self._end(np.asarray(goal, np.float64))
-        if a is None or b is None:
-            return math.inf
-        s32 = np.ascontiguousarray(score, dtype=np.float32)
-        if factor > 1 and not exact:
+        fields = np.ascontiguousarray(fields, dtype=np.float32)
+        ia = np.ascontiguousarray(ia, dtype=np.int64)
+        ib = np.ascontiguousarray(ib, dtype=np.int64)
+        sh = fields.shape[1:]
+        factor = h // sh[0] if fields.ndim == 3 and sh[0] else 0
+        if fields.ndim != 3 or factor < 1 or sh[0] * factor != h or sh[1] * factor != w:
+            raise ValueError(f"score shape {fields.shape[1:]} does not tile the map's {(h, w)}")
+        if len(points) != len(fields) or ia.shape != ib.shape or ia.ndim != 1:
+            raise ValueError("need one field per point and as many ends as starts")
+        if len(ia) and not (0 <= min(ia.min(), ib.min()) and max(ia.max(), ib.max()) < len(fields)):
+            raise ValueError("pair ends must index the points")
+        below = np.full(len(ia), -np.inf) if floors is None else np.asarray(floors, np.float64)
+        if below.shape != ia.shape:
+            raise ValueError(f"need one floor per pair, got {below.shape} for {ia.shape}")
+        ends = [self._end(np.asarray(pt, np.float64)) for pt in points]
+        out = np.full(len(ia), np.inf)
+        todo = np.arange(len(ia))
+        if factor > 1 and not exact:  # first over the whole blocks
             if factor not in self._blocks:
                 self._blocks[factor] = _whole_blocks(self.free, factor)
             blocks = self._blocks[factor]
-            ca = (a // w // factor) * sh[1] + (a % w) // factor
-            cb = (b // w // factor) * sh[1] + (b % w) // factor
-            if blocks.flat[ca] and blocks.flat[cb]:
-                inside = self._disc_blocks(start, disc_a, factor) | self._disc_blocks(
-                    goal, disc_b, factor
-                )
-                found = self._search(blocks, s32, 1, inside, ca, cb)
-                if found < math.inf:
-                    return found
-        return self._search(self.free, s32, factor, disc_a | disc_b, a, b)
+            self._search(
+                blocks,
+                fields,
+                1,
+                [e.on(blocks, factor) for e in ends],
+                ia,
+                ib,
+                below,
+                out,
+                todo,
+            )
+            todo = todo[out[todo] == np.inf]
+        if len(todo):  # the pixels
+            self._search(
+                self.free,
+                fields,
+                factor,
+                [e.on(self.free, 1) for e in ends],
+                ia,
+                ib,
+                below,
+                out,
+                todo,
+            )
+        return out
 
-    def _disc_blocks(
-        self, point: NDArray[np.float64], disc: NDArray[np.bool_], factor: int
-    ) -> NDArray[np.bool_]:
-        key = (float(point[0]), float(point[1]), factor)
-        if key not in self._disc_cache:
-            self._disc_cache[key] = _whole_blocks(disc, factor)
-        return self._disc_cache[key]
+    def _end(self, point: NDArray[np.float64]) -> _End:
+        key = (float(point[0]), float(point[1]))
+        if key not in self._ends:
+            self._ends[key] = _End(self.free, point, self.radius)
+        return self._ends[key]
+
+    def _search(
+        self,
+        free: NDArray[np.bool_],
+        fields: NDArray[np.float32],
+        factor: int,
+        ends: list[_Cells],
+        ia: NDArray[np.int64],
+        ib: NDArray[np.int64],
+        floors: NDArray[np.float64],
+        out: NDArray[np.float64],
+        which: NDArray[np.intp],
+    ) -> None:
+        """``out[p]`` for the pairs ``which`` over the cells ``free`` (each value of a field
+        covering ``factor`` x ``factor`` of them), the goals' ``ends`` given on those cells
+        (:meth:`_End.on`): on threads, a scratch each."""
+        from sandreg.geometry._gridjit import pair_band_levels
+
+        targets = np.zeros((len(ends), *free.shape), dtype=bool)
+        for g, e in enumerate(ends):
+            targets[g, e.rows, e.cols] = e.targets
+        thr_ptr, thr = _flat_lists([e.through for e in ends])
+        src_ptr, src = _flat_lists([e.sources for e in ends])
+        aims = np.array([e.aim for e in ends], dtype=np.int64)
+        which = np.ascontiguousarray(which, dtype=np.int64)
+
+        def run(lo: int, hi: int) -> None:
+            mark = np.zeros(free.size, dtype=np.int8)
+            work = np.empty((3, free.size), dtype=np.int64)
+            pair_band_levels(
+                free,
+                fields,
+                factor,
+                ia,
+                ib,
+                thr_ptr,
+                thr,
+                targets,
+                src_ptr,
+                src,
+                aims,
+                self.step,
+                floors,
+                out,
+                which,
+                lo,
+                hi,
+                mark,
+                work,
+            )
+
+        in_chunks(run, len(which))
+
+
+class _End:
+    """A goal as the band search sees it, in a window of the map around its disc: its free
+    pixel, its disc's free pixels (passed at any level), and the part of the disc those
+    pixels join to it (reaching one is reaching the goal)."""
+
+    def __init__(self, free: NDArray[np.bool_], point: NDArray[np.float64], radius: float) -> None:
+        self.width = free.shape[1]
+        self.cell = _cell(free, point, radius)
+        rows, cols, disc = disc_window(free.shape, point, radius)
+        bounds = [rows.start, rows.stop, cols.start, cols.stop] if disc.size else []
+        if self.cell is not None:  # (the window holds the goal's pixel too)
+            r, c = divmod(self.cell, self.width)
+            bounds = [r, r + 1, c, c + 1] if not bounds else bounds
+            bounds = [
+                min(bounds[0], r),
+                max(bounds[1], r + 1),
+                min(bounds[2], c),
+                max(bounds[3], c + 1),
+            ]
+        r0, r1, c0, c1 = bounds or [0, 0, 0, 0]
+        self.rows, self.cols = slice(r0, r1), slice(c0, c1)
+        self.disc = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        if disc.size:
+            self.disc[rows.start - r0 : rows.stop - r0, cols.start - c0 : cols.stop - c0] = disc
+        self.disc &= free[self.rows, self.cols]
+        self.near = np.zeros_like(self.disc)
+        if self.cell is not None:
+            mask = self.disc.copy()
+            r, c = self.cell // self.width - r0, self.cell % self.width - c0
+            mask[r, c] = True
+            self.near[r, c] = True
+            while True:  # grow it 4-connected inside the mask (a window of a few pixels)
+                grown = self.near.copy()
+                grown[1:] |= self.near[:-1]
+                grown[:-1] |= self.near[1:]
+                grown[:, 1:] |= self.near[:, :-1]
+                grown[:, :-1] |= self.near[:, 1:]
+                grown &= mask
+                if np.array_equal(grown, self.near):
+                    break
+                self.near = grown
+        self._on: dict[int, _Cells] = {}
+
+    def on(self, grid: NDArray[np.bool_], factor: int) -> _Cells:
+        """The end on ``grid``, the map's free pixels (``factor`` 1) or its whole blocks of
+        ``factor`` x ``factor`` pixels: the free cells wholly in the disc (``through``), the
+        cells holding a pixel of :attr:`near` (``targets``, and as flat indices of the
+        grid, ``sources``; on the pixels, the goal's pixel alone), and the goal's cell."""
+        if factor not in self._on:
+            f, w = factor, self.width
+            r0, c0 = self.rows.start // f, self.cols.start // f
+            r1, c1 = -(-self.rows.stop // f), -(-self.cols.stop // f)
+            pad = np.zeros(((r1 - r0) * f, (c1 - c0) * f), dtype=bool)
+            dr, dc = self.rows.start - r0 * f, self.cols.start - c0 * f
+            shape = self.disc.shape
+            pad[dr : dr + shape[0], dc : dc + shape[1]] = self.disc
+            tr, tc = np.nonzero(_whole_blocks(pad, f))
+            through = ((tr + r0) * grid.shape[1] + tc + c0).astype(np.int64)
+            pad[:] = False
+            pad[dr : dr + shape[0], dc : dc + shape[1]] = self.near
+            targets = _any_blocks(pad, f) & grid[r0:r1, c0:c1]
+            aim = 0
+            sources = np.zeros(0, np.int64)
+            if self.cell is not None:
+                aim = (self.cell // w // f) * grid.shape[1] + (self.cell % w) // f
+                if f == 1:
+                    sources = np.array([self.cell], np.int64)
+                else:
+                    tr, tc = np.nonzero(targets)
+                    sources = ((tr + r0) * grid.shape[1] + tc + c0).astype(np.int64)
+            self._on[factor] = _Cells(slice(r0, r1), slice(c0, c1), through, targets, sources, aim)
+        return self._on[factor]
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """:meth:`_End.on`'s answer: the window ``rows, cols`` of the grid and, there, the
+    ``targets`` cells; the ``through`` cells, the ``sources`` and the ``aim`` as flat
+    indices of the whole grid."""
+
+    rows: slice
+    cols: slice
+    through: NDArray[np.int64]
+    targets: NDArray[np.bool_]
+    sources: NDArray[np.int64]
+    aim: int
+
+
+def band_masks(
+    fields: NDArray[np.float32],
+    ia: NDArray[np.intp],
+    ib: NDArray[np.intp],
+    levels: NDArray[np.float64],
+) -> NDArray[np.uint8]:
+    """``(K, R, R)`` uint8 bands, 255 where ``fields[ia[p]] + fields[ib[p]]`` (float32
+    sums) is at most ``levels[p]`` and 0 elsewhere, on threads."""
+    from sandreg.geometry._gridjit import draw_bands
+
+    fields = np.ascontiguousarray(fields, dtype=np.float32)
+    ia = np.ascontiguousarray(ia, dtype=np.int64)
+    ib = np.ascontiguousarray(ib, dtype=np.int64)
+    levels = np.ascontiguousarray(levels, dtype=np.float64)
+    out = np.empty((len(ia), *fields.shape[1:]), dtype=np.uint8)
+    in_chunks(lambda lo, hi: draw_bands(fields, ia, ib, levels, out, lo, hi), len(ia))
+    return out
+
+
+def load_band_kernels() -> None:
+    """Load (or, on a first run, compile) the numba kernels of :class:`BandLevels` and
+    :func:`band_masks` on a tiny map, both passes: so a predictor can pay that once when
+    it is built, not inside its first prediction."""
+    occ = np.zeros((8, 8), dtype=bool)
+    occ[:, 3] = True
+    occ[5, 3] = False  # a one-pixel door: the whole blocks do not join, the pixels do
+    fields = np.ones((2, 4, 4), dtype=np.float32)
+    pair = np.zeros(1, np.intp), np.ones(1, np.intp)
+    levels = BandLevels(occ, radius=0.5).pair_levels(
+        fields, np.array([[1.5, 1.5], [6.5, 1.5]]), *pair, floors=np.zeros(1)
+    )
+    band_masks(fields, *pair, levels)
+
+
+def in_chunks(run: Callable[[int, int], None], n: int, *, per_thread: int = 32) -> None:
+    """``run(lo, hi)`` over ``0 <= lo < hi <= n`` in contiguous chunks, on as many threads
+    as this process has cores (GIL-free kernels); serially for small ``n``."""
+    threads = _threads()
+    if threads == 1 or n < 8 * threads:
+        if n:
+            run(0, n)
+        return
+    bounds = np.linspace(0, n, per_thread * threads + 1).astype(np.int64)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        jobs = [
+            pool.submit(run, int(lo), int(hi)) for lo, hi in itertools.pairwise(bounds) if hi > lo
+        ]
+        for job in jobs:
+            job.result()
+
+
+def _flat_lists(lists: list[NDArray[np.int64]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(ptr, flat)``: list ``g`` is ``flat[ptr[g]:ptr[g + 1]]``."""
+    ptr = np.zeros(len(lists) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([len(x) for x in lists])
+    flat = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+    return ptr, flat
+
+
+def _any_blocks(mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
+    """The blocks of ``factor`` x ``factor`` pixels holding a pixel of ``mask``."""
+    h, w = mask.shape
+    blocks = np.zeros((h // factor, w // factor), dtype=bool)
+    for dr in range(factor):
+        for dc in range(factor):
+            blocks |= mask[dr::factor, dc::factor]
+    return blocks
 
 
 def _whole_blocks(mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:

@@ -32,11 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX, Sample
-from sandreg.geometry.regions import BandLevels
+from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_window
+from sandreg.geometry.regions import BandLevels, band_masks, load_band_kernels
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.models.pairs import _disc_window, check_lengths, finish_prediction, pairs_array
+from sandreg.models.pairs import check_lengths, finish_prediction, pairs_array
 from sandreg.planners.predictor import PairPrediction
 
 BAND_REL = 0.1
@@ -84,6 +84,7 @@ class FieldPairPredictor:
         self.band_rel, self.band_px = float(band_rel), float(band_px)
         self.lengths = "regression" if lengths == "field" else check_lengths(lengths)
         self.join = bool(join)
+        load_band_kernels()
 
     def forward_fields(self, x: NDArray[np.uint8]) -> NDArray[np.float32]:
         raise NotImplementedError
@@ -113,7 +114,7 @@ class FieldPairPredictor:
                     buf[b, 0] = np.where(maps[i + b], 0, 255)
                 drawn[b] = i + b
                 buf[b, 1] = 0
-                rs, cs, disc = _disc_window((size, size), goals[i + b], GOAL_RADIUS_PX)
+                rs, cs, disc = disc_window((size, size), goals[i + b], GOAL_RADIUS_PX)
                 buf[b, 1, rs, cs][disc] = 255
             f = self.forward_fields(buf[: j - i])
             if out is None:
@@ -141,34 +142,34 @@ class FieldPairPredictor:
         lengths = (d_ab + d_ba) / 2.0
         f = self.input_size // fields.shape[-1]
         regions = np.empty((n, self.input_size, self.input_size), np.float32)
+        one_a, one_b = np.zeros(1, np.intp), np.ones(1, np.intp)
         for k in range(n):
             levels = BandLevels(samples[k].occupied) if self.join else None
-            band = self._band(
-                fields[ia[k]], fields[ib[k]], lengths[k], levels, goals[ia[k]], goals[ib[k]]
-            )
-            regions[k] = np.repeat(np.repeat(band, f, axis=0), f, axis=1) if f > 1 else band
+            pair = slice(2 * k, 2 * k + 2)
+            band = self._bands(fields[pair], goals[pair], one_a, one_b, lengths[k : k + 1], levels)
+            regions[k] = np.repeat(np.repeat(band[0], f, axis=0), f, axis=1) if f > 1 else band[0]
+            regions[k] /= 255
         return regions, lengths
 
-    def _band(
+    def _bands(
         self,
-        fa: NDArray[np.float32],
-        fb: NDArray[np.float32],
-        length: float,
+        fields: NDArray[np.float32],
+        points: NDArray[np.float64],
+        ia: NDArray[np.intp],
+        ib: NDArray[np.intp],
+        lengths: NDArray[np.float64],
         levels: BandLevels | None,
-        a: NDArray[np.float64],
-        b: NDArray[np.float64],
-    ) -> NDArray[np.bool_]:
-        """The geodesic band of a pair whose fields are ``fa``, ``fb`` and whose goals are
-        the network-frame points ``a``, ``b`` (module docstring); ``levels`` on the network
-        frame's map joins it (None: the fixed slack)."""
-        score = fa + fb
-        level = length * (1.0 + self.band_rel) + self.band_px
+    ) -> NDArray[np.uint8]:
+        """The geodesic bands (uint8, 255 inside) of the pairs ``(ia[p], ib[p])`` of
+        ``fields``, whose goals are the network-frame ``points`` (module docstring);
+        ``levels`` on the network frame's map joins them (None: the fixed slack)."""
+        level = lengths * (1.0 + self.band_rel) + self.band_px
         if levels is not None:
-            lowest = levels.level(score, a, b)
-            if math.isfinite(lowest) and lowest + self.band_px > level:
-                level = lowest + self.band_px
-        band: NDArray[np.bool_] = score <= level
-        return band
+            # (a level at most the fixed one less band_px leaves the fixed one: -inf)
+            floors = level - self.band_px
+            raised = levels.pair_levels(fields, points, ia, ib, floors=floors) + self.band_px
+            level = np.where(np.isfinite(raised) & (raised > level), raised, level)
+        return band_masks(fields, ia, ib, level)
 
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs, from one
@@ -184,20 +185,14 @@ class FieldPairPredictor:
         t1 = time.perf_counter()
         fields = self.fields(net_occ, goals)
         t2 = time.perf_counter()
-        k = len(pts)
         res = fields.shape[-1] if len(fields) else size
         cell = size / res
         ia, ib = inverse[:, 0], inverse[:, 1]
         d_ab = _sample(fields, ia, net_pts[:, 1], cell)
         d_ba = _sample(fields, ib, net_pts[:, 0], cell)
         lengths = (d_ab + d_ba) / 2.0
-        regions = np.empty((k, res, res), np.uint8)
         levels = BandLevels(net_occ) if self.join else None
-        for p in range(k):
-            band = self._band(
-                fields[ia[p]], fields[ib[p]], lengths[p], levels, net_pts[p, 0], net_pts[p, 1]
-            )
-            regions[p] = np.where(band, 255, 0)
+        regions = self._bands(fields, goals, ia, ib, lengths, levels)
         t3 = time.perf_counter()
         timings = {"render": t1 - t0, "inference": t2 - t1, "regions": t3 - t2}
         pred = finish_prediction(

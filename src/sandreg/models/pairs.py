@@ -28,7 +28,7 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX
+from sandreg.data.sample import GOAL_RADIUS_PX, disc_window
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.predictor import PairPrediction, RegionStack
@@ -61,21 +61,6 @@ def check_lengths(lengths: str) -> str:
 
 REGION_THRESHOLD = 0.5
 """Region probability from which a pixel belongs to the region a length's path keeps to."""
-
-
-def _disc_window(
-    shape: tuple[int, int], centre: NDArray[np.float64], radius: float
-) -> tuple[slice, slice, NDArray[np.bool_]]:
-    """A disc's window and mask: pixel centres within ``radius`` (as ``disc_mask``)."""
-    h, w = shape
-    cx, cy = float(centre[0]), float(centre[1])
-    r = radius
-    r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))
-    c0, c1 = max(0, math.floor(cx - r - 1)), min(w, math.ceil(cx + r + 1))
-    if r0 >= r1 or c0 >= c1:
-        return slice(0, 0), slice(0, 0), np.zeros((0, 0), bool)
-    ys, xs = np.mgrid[r0:r1, c0:c1]
-    return slice(r0, r1), slice(c0, c1), np.hypot(xs + 0.5 - cx, ys + 0.5 - cy) <= r
 
 
 def region_lengths(
@@ -123,7 +108,7 @@ def region_lengths(
                 raise ValueError(f"region shape {mask.shape} does not fit the map's {occ.shape}")
             mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
         for centre in (a, b):
-            rs, cs, disc = _disc_window(occ.shape, centre, radius)
+            rs, cs, disc = disc_window(occ.shape, centre, radius)
             mask[rs, cs] |= disc
         path = search.path(mask, a, b, exact_heuristic=True)
         if path is not None:
@@ -157,7 +142,7 @@ class PairRenderer:
 
     def _disc(self, centre: NDArray[np.float64]) -> tuple[slice, slice, NDArray[np.bool_]]:
         """The disc's window and its mask (pixel centres within ``radius``, as disc_mask)."""
-        return _disc_window(self.shape, centre, self.radius)
+        return disc_window(self.shape, centre, self.radius)
 
     def render_into(
         self, out: NDArray[np.uint8], start: NDArray[np.float64], goal: NDArray[np.float64]
