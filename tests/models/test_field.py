@@ -162,7 +162,7 @@ def _wall_with_door() -> tuple[np.ndarray, np.ndarray]:
 
 def test_a_band_cut_by_bad_fields_is_raised_until_it_joins() -> None:
     """Where the fields are wrong at the door, the fixed-slack band is cut there; the
-    joined band (the default) rises to ``band_px`` above the lowest level that passes the
+    joined band (the default) rises to the slack above the lowest level that passes the
     door, holds the exact path, and is no wider where the fixed band already joins."""
     occ, pairs = _wall_with_door()
     om = OccupancyMap(occ)

@@ -10,9 +10,14 @@ predicted shortest-path distance ``f_i(x)`` to every pixel ``x``.  For a pair ``
   longer than the predicted one passes.  It holds the goals, and it is joined whenever the
   fields are right to within ``w / 2`` along the shortest path.  Where the fields are
   further off than that, the band is cut at a door or a turn; so by default (``join``) the
-  band's level is raised, for that pair only, to ``w`` above the lowest level at which the
-  band joins the goals (:class:`sandreg.geometry.regions.BandLevels`): every band then joins
-  its goals whenever the map does, and is as tight as the fields allow.
+  band's level is raised, for that pair only, to the same slack above the lowest level
+  ``t`` at which the band joins the goals, ``t (1 + band_rel) + band_px``
+  (:class:`sandreg.geometry.regions.BandLevels`): every band then joins its goals whenever
+  the map does.  (Such fields are off along the shortest path, so its band gets the slack
+  again above the route they favour: ``t + band_px`` alone left the shortest path outside
+  more often; on the validation splits, p90 length error 0.69 -> 0.64% on gen16k, 0.99 ->
+  0.93% on newfam12k, 0.35 -> 0.34% on CEMP TRAIN, for bands 4-6 points of the free
+  pixels wider: docs/MODEL.md.)
 
 Then, as for the S&Reg network (:mod:`sandreg.models.pairs`), a pair's length is by default
 that of a real path kept to its region, measured by exact geometry.  M goals cost M network
@@ -59,7 +64,7 @@ class FieldPairPredictor:
         band_rel, band_px: the band's slack (module docstring).
         lengths: ``region`` (default: a real path kept to the band) or ``field`` (the
             fields' reading ``d_ij``, raised to the straight line).
-        join: raise a band that does not join its goals to ``band_px`` above its lowest
+        join: raise a band that does not join its goals to the slack above its lowest
             joining level (module docstring); False keeps every band at the fixed slack.
     """
 
@@ -165,9 +170,10 @@ class FieldPairPredictor:
         ``levels`` on the network frame's map joins them (None: the fixed slack)."""
         level = lengths * (1.0 + self.band_rel) + self.band_px
         if levels is not None:
-            # (a level at most the fixed one less band_px leaves the fixed one: -inf)
+            # (a joining level up to the fixed one less band_px keeps the fixed one: -inf)
             floors = level - self.band_px
-            raised = levels.pair_levels(fields, points, ia, ib, floors=floors) + self.band_px
+            lowest = levels.pair_levels(fields, points, ia, ib, floors=floors)
+            raised = lowest * (1.0 + self.band_rel) + self.band_px
             level = np.where(np.isfinite(raised) & (raised > level), raised, level)
         return band_masks(fields, ia, ib, level)
 

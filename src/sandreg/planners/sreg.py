@@ -474,7 +474,7 @@ class SRegFieldPlanner(SRegPlanner):
             OpenVINO.
         band_rel, band_px: the geodesic band's slack
             (:class:`~sandreg.models.field_pairs.FieldPairPredictor`).
-        join_bands: raise a band the fields cut to ``band_px`` above its lowest joining
+        join_bands: raise a band the fields cut to the slack above its lowest joining
             level (the predictor's ``join``; default True).
         batch_size, threads, lengths, predictor and the rest: as :class:`SRegPlanner`'s.
     """
