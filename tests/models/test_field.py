@@ -172,6 +172,14 @@ def test_a_band_cut_by_bad_fields_is_raised_until_it_joins() -> None:
     assert not region_joins(occ, cut, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
     assert region_joins(occ, band, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
     assert not (cut & ~band).any()  # only raised
+    # raised to the same slack above the joining level t*: t* (1 + band_rel) + band_px
+    from sandreg.geometry.regions import BandLevels
+
+    a, b = pairs[0]
+    fa, fb = BlockedFields()._fields([occ, occ], np.stack([a, b]))
+    lowest = BandLevels(occ).level(fa + fb, a, b)
+    assert np.isfinite(lowest)
+    assert np.array_equal(band, (fa + fb) <= lowest * 1.1 + 12.0)
     assert band[110:146, 120:136].any(axis=0).all()  # through the door
     # exact fields: the fixed band joins already, and joining changes nothing
     a = ExactFields(join=False).predict_pairs(om, pairs).regions[0]

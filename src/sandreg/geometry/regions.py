@@ -162,7 +162,9 @@ class BandLevels:
         rounded up to a multiple of ``step`` (class docstring; ``exact``: the least);
         -inf when the goal discs alone join, inf when the map does not join the goals."""
         if np.ndim(score) != 2:
-            raise ValueError(f"score shape {np.shape(score)} does not tile the map's")
+            raise ValueError(
+                f"score shape {np.shape(score)} does not tile the map's {self.occupied.shape}"
+            )
         fields = np.stack([score, np.zeros_like(score)]).astype(np.float32)  # (s + 0 == s)
         points = np.array([start, goal], dtype=np.float64)
         one = np.zeros(1, np.intp)
