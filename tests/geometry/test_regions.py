@@ -340,3 +340,42 @@ def test_pair_levels_many_at_once_floors_and_high_scores(factor: int) -> None:
     with pytest.raises(ValueError, match="one floor per pair"):
         levels.pair_levels(fields, pts, ia, ib, floors=floors[:3])
     assert levels.pair_levels(fields, pts, ia[:0], ib[:0]).shape == (0,)
+
+
+def test_band_levels_at_the_edges_of_their_numbers() -> None:
+    """Scores past ``2**20`` steps are walls (not wrapped round to a low level, nor a
+    bucket array of their size); a floor past them, or +inf, still ends the search; a
+    step that binary fractions cannot hold still honours a floor equal to the level."""
+    from sandreg.geometry.regions import BandLevels
+
+    occ = np.zeros((24, 24), bool)
+    a, b = np.array([3.5, 12.5]), np.array([20.5, 12.5])
+    score = np.ones((24, 24), np.float32)
+    score[:, 11:13] = 7.0  # a ridge between the goals
+    levels = BandLevels(occ, radius=2.0)
+    assert levels.level(score, a, b) == 7.0
+    for high, want in ((1e5, 1e5), (1e7, np.inf), (1e19, np.inf), (3e38, np.inf)):
+        wall = score.copy()
+        wall[:, 11:13] = high  # (2e5 steps: a level; 2e7 and more: a wall)
+        assert levels.level(wall, a, b, exact=True) == want
+    one = np.zeros(1, np.intp)
+    fields = np.stack([score, np.zeros_like(score)])
+    pts = np.stack([a, b])
+    for floor in (7.0, 1e18, 1e30, np.inf):
+        got = levels.pair_levels(fields, pts, one, one + 1, floors=np.array([floor]))
+        assert got[0] == -np.inf
+    assert levels.pair_levels(fields, pts, one, one + 1, floors=np.array([6.9]))[0] == 7.0
+    step = 1.2775537577696940  # 29 * step / step rounds below 29
+    k = 29
+    odd = BandLevels(occ, radius=2.0, step=step)
+    ridge = score.copy()
+    ridge[:, 11:13] = np.float32(k * step)
+    level = odd.level(ridge, a, b)
+    assert level >= float(np.float32(k * step)) and np.isfinite(level)
+    floors = np.array([level])
+    assert (
+        odd.pair_levels(np.stack([ridge, np.zeros_like(ridge)]), pts, one, one + 1, floors=floors)[
+            0
+        ]
+        == -np.inf
+    )

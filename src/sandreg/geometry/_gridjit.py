@@ -189,14 +189,21 @@ def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     return dist
 
 
+MAX_BUCKETS = 1 << 20
+"""Scores of this many steps or more count as +inf in the bands' search: no real distance
+comes near (2^20 half pixels is 500,000 px), and each level costs a bucket's memory."""
+
+
 @njit(cache=True, inline="always")
 def _bucket(x: float, step: float) -> int:
-    """The bucket of a score: ceil(x / step), at least 0; -2 (never passed) for +inf and
-    NaN, which no band holds."""
-    if not x < np.inf:
+    """The bucket of a score: ceil(x / step), at least 0; -2 (never passed) for +inf, NaN
+    and scores of ``MAX_BUCKETS`` steps or more, which no band holds."""
+    q = x / step
+    if not q < MAX_BUCKETS:
         return -2
-    k = int(np.ceil(x / step))
-    return k if k > 0 else 0
+    if not q > 0:
+        return 0
+    return int(np.ceil(q))
 
 
 @njit(cache=True, nogil=True)
@@ -321,9 +328,12 @@ def band_level(
     for i in range(len(through_b)):
         mark[through_b[i]] = _THROUGH
     gr, gc = aim // w, aim % w
-    cap = -1  # the buckets up to cap are one level
-    if floor >= 0 and floor < np.inf:
-        cap = int(np.floor(floor / step))
+    cap = -1  # the buckets up to cap are one level: those of k * step <= floor
+    if floor >= 0:
+        q = floor / step
+        cap = MAX_BUCKETS if not q < MAX_BUCKETS else int(np.floor(q))
+        if cap < MAX_BUCKETS and (cap + 1) * step <= floor:  # (q rounded down past k)
+            cap += 1
     # the sources: the lowest open the search, the others wait in their buckets
     none = 1 << 62
     level = none

@@ -131,6 +131,8 @@ class BandLevels:
     pixels are searched.
 
     Levels are found to within ``step`` (rounded up, so the band at one still joins).
+    Scores of ``2**20`` steps or more (500,000 px at the default step) count as +inf: no
+    band passes them.
 
     Args:
         occupied: ``(H, W)`` bool grid.
