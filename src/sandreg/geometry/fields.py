@@ -17,13 +17,12 @@ corners are exact), so the field equals the oracle's lengths from the same point
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg.errors import SandregError
-from sandreg.geometry.oracle import VisibilityGraph, _csr, _threads
+from sandreg.geometry.oracle import VisibilityGraph, _csr, in_chunks
 from sandreg.geometry.segments import FIXED_SCALE, point_free, to_fixed
 
 
@@ -76,18 +75,12 @@ def geodesic_field(
     h, w = occ.shape
     out = np.empty((h, w), dtype=np.float64)
     winner = np.empty((h, w), dtype=np.int64)
-    threads = _threads()
-    bands = np.linspace(0, h, min(h, 4 * threads) + 1).astype(np.int64)
-
-    def run(b: int) -> None:
-        field_from_sources(occ, src_fx, src_d, upper, out, winner, int(bands[b]), int(bands[b + 1]))
-
-    if len(bands) <= 2 or threads == 1:
-        for b in range(len(bands) - 1):
-            run(b)
-    else:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            list(pool.map(run, range(len(bands) - 1)))
+    # rows in bands, on threads
+    in_chunks(
+        lambda lo, hi: field_from_sources(occ, src_fx, src_d, upper, out, winner, lo, hi),
+        h,
+        per_thread=4,
+    )
     return out
 
 

@@ -27,6 +27,7 @@ The method is exact up to the fixed-point rounding of non-dyadic query points
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from collections.abc import Callable
@@ -93,6 +94,23 @@ def _threads() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def in_chunks(run: Callable[[int, int], None], n: int, *, per_thread: int = 32) -> None:
+    """``run(lo, hi)`` over ``0 <= lo < hi <= n`` in contiguous chunks, on as many threads
+    as this process has cores (GIL-free kernels); serially for small ``n``."""
+    threads = _threads()
+    if threads == 1 or n < 8 * threads:
+        if n:
+            run(0, n)
+        return
+    bounds = np.linspace(0, n, per_thread * threads + 1).astype(np.int64)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        jobs = [
+            pool.submit(run, int(lo), int(hi)) for lo, hi in itertools.pairwise(bounds) if hi > lo
+        ]
+        for job in jobs:
+            job.result()
 
 
 def _csr(

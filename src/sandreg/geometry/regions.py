@@ -10,10 +10,7 @@ so the region always joins its goals when the map does.
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +18,7 @@ from numpy.typing import NDArray
 
 from sandreg._kernels import kernels
 from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, disc_window
-from sandreg.geometry.oracle import _threads
+from sandreg.geometry.oracle import in_chunks
 
 
 def _cell(free: NDArray[np.bool_], point: NDArray[np.float64], radius: float) -> int | None:
@@ -417,23 +414,6 @@ def load_band_kernels() -> None:
         fields, np.array([[1.5, 1.5], [6.5, 1.5]]), *pair, floors=np.zeros(1)
     )
     band_masks(fields, *pair, levels)
-
-
-def in_chunks(run: Callable[[int, int], None], n: int, *, per_thread: int = 32) -> None:
-    """``run(lo, hi)`` over ``0 <= lo < hi <= n`` in contiguous chunks, on as many threads
-    as this process has cores (GIL-free kernels); serially for small ``n``."""
-    threads = _threads()
-    if threads == 1 or n < 8 * threads:
-        if n:
-            run(0, n)
-        return
-    bounds = np.linspace(0, n, per_thread * threads + 1).astype(np.int64)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        jobs = [
-            pool.submit(run, int(lo), int(hi)) for lo, hi in itertools.pairwise(bounds) if hi > lo
-        ]
-        for job in jobs:
-            job.result()
 
 
 def _flat_lists(lists: list[NDArray[np.int64]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
