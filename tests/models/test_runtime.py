@@ -317,6 +317,30 @@ def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
         assert np.array_equal(region.regions[k], regression.regions[k])
 
 
+def test_region_lengths_on_threads_equal_one_threads(monkeypatch) -> None:
+    """The goals' groups of pairs measured on two threads give one thread's lengths, bit for
+    bit, in the pairs' order (random regions: some hold the path, some cut it)."""
+    import sandreg.geometry.oracle as oracle
+    from sandreg.models.pairs import region_lengths
+
+    sc = load_scenario("complex-24")
+    occ = sc.map.occupied
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    rng = np.random.default_rng(3)
+    coarse = rng.random((len(pairs), 8, 8)) < 0.6  # blobs of 32 px squares
+    regions = np.repeat(np.repeat(coarse, 32, axis=1), 32, axis=2).astype(np.float32)
+    got = {}
+    for threads in (1, 2):
+        monkeypatch.setattr(oracle, "_threads", lambda threads=threads: threads)
+        got[threads] = region_lengths(occ, regions, pairs)
+    assert np.isfinite(got[1]).all()
+    assert np.array_equal(got[1], got[2])
+    order = np.random.default_rng(4).permutation(len(pairs))[:40]  # and alone, in any order
+    monkeypatch.setattr(oracle, "_threads", lambda: 1)
+    assert np.array_equal(region_lengths(occ, regions[order], pairs[order]), got[1][order])
+
+
 @pytest.mark.parametrize(
     "name", ["office-500", "complex-crop-120x200"], ids=["larger", "smaller-non-square"]
 )

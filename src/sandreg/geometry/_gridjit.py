@@ -14,7 +14,7 @@ from sandreg.geometry._oraclejit import _heap_pop, _heap_push
 _SQRT2 = math.sqrt(2.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def masked_astar(
     free: np.ndarray,
     inside: np.ndarray,
@@ -125,7 +125,7 @@ def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     """Shortest distances from ``source`` over free pixel centres (8 neighbours, no corner
     cutting, a move costs its length): ``(H * W,)``, inf where unreachable.

@@ -208,7 +208,7 @@ def _snap_bends(occ: np.ndarray, path: np.ndarray) -> np.ndarray:
     return pts
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shorten(
     occ: np.ndarray, pts: np.ndarray, spacing: float, min_spacing: float, rounds: int
 ) -> np.ndarray:

@@ -88,31 +88,48 @@ def region_lengths(
     free-space grid distances to the pair's second goal, pulled taut against the map's
     obstacles.  The pairs are taken goal by goal, so each goal's distances are computed once
     and held only while its pairs are measured; a pair's length does not depend on the other
-    pairs asked with it.
+    pairs asked with it.  The goals' groups of pairs run on as many threads as the process
+    has cores (the kernels release the GIL), each thread with its own search arrays: the
+    lengths are the same, bit for bit, as one thread's.
     """
+    import threading
+
+    from sandreg.geometry.oracle import in_chunks
     from sandreg.geometry.regions import RegionPaths
     from sandreg.geometry.segments import path_length
 
     occ = np.asarray(occupied, dtype=bool)
-    search = RegionPaths(occ)
     pts = np.asarray(pts, dtype=np.float64)
     out = np.full(len(pts), np.nan)
     order = np.lexsort((pts[:, 1, 1], pts[:, 1, 0]))  # pairs sharing a second goal together
-    for k in order:
-        a, b = pts[k]
-        p = np.asarray(regions[k])
-        mask = p >= (threshold * 255.0 if p.dtype == np.uint8 else threshold)
-        if mask.shape != occ.shape:
-            f = occ.shape[0] // mask.shape[0]
-            if mask.shape[0] != mask.shape[1] or occ.shape != (f * mask.shape[0],) * 2:
-                raise ValueError(f"region shape {mask.shape} does not fit the map's {occ.shape}")
-            mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
-        for centre in (a, b):
-            rs, cs, disc = disc_window(occ.shape, centre, radius)
-            mask[rs, cs] |= disc
-        path = search.path(mask, a, b, exact_heuristic=True)
-        if path is not None:
-            out[k] = path_length(path)
+    second = pts[order, 1]
+    firsts = np.flatnonzero(np.r_[True, np.any(second[1:] != second[:-1], axis=1)])
+    bounds = np.r_[firsts, len(order)]  # group g: order[bounds[g]:bounds[g + 1]]
+    local = threading.local()
+
+    def run(lo: int, hi: int) -> None:
+        search = getattr(local, "search", None)
+        if search is None:  # one per thread: its scratch arrays and its goal's distances
+            search = local.search = RegionPaths(occ)
+        for k in order[bounds[lo] : bounds[hi]]:
+            a, b = pts[k]
+            p = np.asarray(regions[k])
+            mask = p >= (threshold * 255.0 if p.dtype == np.uint8 else threshold)
+            if mask.shape != occ.shape:
+                f = occ.shape[0] // mask.shape[0]
+                if mask.shape[0] != mask.shape[1] or occ.shape != (f * mask.shape[0],) * 2:
+                    raise ValueError(
+                        f"region shape {mask.shape} does not fit the map's {occ.shape}"
+                    )
+                mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
+            for centre in (a, b):
+                rs, cs, disc = disc_window(occ.shape, centre, radius)
+                mask[rs, cs] |= disc
+            path = search.path(mask, a, b, exact_heuristic=True)
+            if path is not None:
+                out[k] = path_length(path)
+
+    in_chunks(run, len(firsts), per_thread=8)
     return out
 
 
