@@ -96,11 +96,14 @@ def _threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def in_chunks(run: Callable[[int, int], None], n: int, *, per_thread: int = 32) -> None:
+def in_chunks(
+    run: Callable[[int, int], None], n: int, *, per_thread: int = 32, min_per_thread: int = 8
+) -> None:
     """``run(lo, hi)`` over ``0 <= lo < hi <= n`` in contiguous chunks, on as many threads
-    as this process has cores (GIL-free kernels); serially for small ``n``."""
+    as this process has cores (GIL-free kernels); serially when ``n`` is under
+    ``min_per_thread`` items a thread (items of a millisecond or more pay from one each)."""
     threads = _threads()
-    if threads == 1 or n < 8 * threads:
+    if threads == 1 or n < min_per_thread * threads:
         if n:
             run(0, n)
         return

@@ -129,7 +129,7 @@ def region_lengths(
             if path is not None:
                 out[k] = path_length(path)
 
-    in_chunks(run, len(firsts), per_thread=8)
+    in_chunks(run, len(firsts), per_thread=8, min_per_thread=1)  # a goal's group: ms each
     return out
 
 
