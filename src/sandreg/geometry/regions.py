@@ -320,21 +320,12 @@ class _End:
             self.disc[rows.start - r0 : rows.stop - r0, cols.start - c0 : cols.stop - c0] = disc
         self.disc &= free[self.rows, self.cols]
         self.near = np.zeros_like(self.disc)
-        if self.cell is not None:
+        if self.cell is not None:  # the goal's pixel's 4-connected component in its disc
             mask = self.disc.copy()
             r, c = self.cell // self.width - r0, self.cell % self.width - c0
             mask[r, c] = True
-            self.near[r, c] = True
-            while True:  # grow it 4-connected inside the mask (a window of a few pixels)
-                grown = self.near.copy()
-                grown[1:] |= self.near[:-1]
-                grown[:-1] |= self.near[1:]
-                grown[:, 1:] |= self.near[:, :-1]
-                grown[:, :-1] |= self.near[:, 1:]
-                grown &= mask
-                if np.array_equal(grown, self.near):
-                    break
-                self.near = grown
+            labels = kernels().free_components(np.ascontiguousarray(~mask))
+            self.near = labels == labels[r, c]
         self._on: dict[int, _Cells] = {}
 
     def on(self, grid: NDArray[np.bool_], factor: int) -> _Cells:
