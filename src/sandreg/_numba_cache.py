@@ -6,16 +6,14 @@ The kernels are compiled with ``cache=True``.  numba caches them beside their so
 a non-root user of a read-only install whose HOME cannot be written (a container, a service
 account).  :func:`configure` runs before numba is imported (from ``sandreg/__init__.py``) and,
 only when both are unusable, points ``NUMBA_CACHE_DIR`` at a private folder under the
-temporary directory, seeded with the kernels compiled at build time; when no folder at all
-can be written, sandreg's kernels are compiled without a cache.  A ``NUMBA_CACHE_DIR`` that
+temporary directory; when no folder at all can be written, sandreg's kernels are compiled
+without a cache.  A ``NUMBA_CACHE_DIR`` that
 the user set is kept when it is writable.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
-import shutil
 import stat
 import sys
 import tempfile
@@ -72,26 +70,6 @@ def _private_temp() -> Path | None:
     return folder if _usable(folder) else None
 
 
-def _seed(cache_dir: Path) -> None:
-    """Copy the kernels compiled at build time (``__pycache__/*.nbi, *.nbc``) to where numba
-    looks for them under ``cache_dir`` (its ``UserProvidedCacheLocator`` layout), so that a
-    read-only install does not compile them again; numba checks each one's freshness."""
-    for src in _source_folders():
-        pycache = src / "__pycache__"
-        kernels = [*pycache.glob("*.nbi"), *pycache.glob("*.nbc")] if pycache.is_dir() else []
-        if not kernels:
-            continue
-        subpath = f"{src.name}_{hashlib.sha1(str(src).encode()).hexdigest()}"
-        dest = cache_dir / subpath
-        try:
-            dest.mkdir(parents=True, exist_ok=True)
-            for f in kernels:
-                if not (dest / f.name).exists():
-                    shutil.copyfile(f, dest / f.name)
-        except OSError:
-            continue
-
-
 def _disable_sandreg_caching() -> None:
     """No folder can be written: compile sandreg's kernels without a cache (others keep
     numba's behaviour)."""
@@ -132,7 +110,6 @@ def configure() -> str:
     folder = _private_temp()
     if folder is not None:
         _set_cache_dir(folder)
-        _seed(folder)
         return "temp"
     os.environ.pop("NUMBA_CACHE_DIR", None)
     config = sys.modules.get("numba.core.config")

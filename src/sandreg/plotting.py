@@ -20,6 +20,9 @@ from sandreg.planners.base import TourResult
 def _subplots(*args: Any, **kwargs: Any) -> tuple[Any, Any]:
     """A figure on the Agg canvas and its axes, without pyplot (0.1 s less to import, and no
     global figure state to leak)."""
+    from sandreg._extras import require
+
+    require("matplotlib", "this figure")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

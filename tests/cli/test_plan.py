@@ -1,33 +1,24 @@
-"""End-to-end tests of ``sandreg plan`` through a real subprocess."""
+"""End-to-end tests of ``sandreg plan``: the command line run in the test process, and the
+main job once as a real process."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from clirun import sandreg, sandreg_process
 from independent import ShapelyChecker
 from sandreg.scenarios import load_scenario
 from sandreg.tsp import solve_tour
 
 
-def sandreg(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sandreg", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
-
-
 def test_plan_complex_oracle_end_to_end(tmp_path) -> None:
+    """A real ``python -m sandreg`` process: exit code, stdout, JSON and picture."""
     out_json, out_png = tmp_path / "out.json", tmp_path / "out.png"
-    r = sandreg(
+    r = sandreg_process(
         "plan",
         "--scenario",
         "complex",
@@ -328,6 +319,7 @@ def test_world_goals_with_negative_coordinates_on_a_ros_map(tmp_path) -> None:
     assert len(doc["path_world"]) == len(doc["path"])
 
 
+@pytest.mark.slow
 def test_every_readme_plan_command_runs_as_written(tmp_path) -> None:
     """The README's `sandreg plan` lines, run from a folder holding the examples."""
     import shlex

@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import itertools
-import os
 
 import numpy as np
 import pytest
@@ -146,22 +145,11 @@ def test_sweep_finds_exactly_the_all_pairs_edges(seed: int) -> None:
     assert got == ref_corner_edges(grid)
 
 
-@pytest.mark.parametrize("source", ["jit", "aot"])
 @pytest.mark.parametrize("handoff", [False, True])
 @pytest.mark.parametrize("seed", range(30))
-def test_a_star_in_ellipses_equals_the_whole_graph(
-    seed: int, handoff: bool, source: str, monkeypatch
-) -> None:
+def test_a_star_in_ellipses_equals_the_whole_graph(seed: int, handoff: bool, monkeypatch) -> None:
     """The ellipse-bounded A* (large maps) gives the whole graph's lengths, paths included,
-    whether it solves every pair itself or hands the long detours to the whole graph, on
-    numba's kernels and on the ahead-of-time ones."""
-    from sandreg._kernels import aot_kernels
-
-    if source == "aot" and aot_kernels() is None:
-        if os.environ.get("SANDREG_REQUIRE_AOT") == "1":
-            pytest.fail("no ahead-of-time kernels")
-        pytest.skip("no ahead-of-time kernels in this install")
-    monkeypatch.setenv("SANDREG_KERNELS", source)
+    whether it solves every pair itself or hands the long detours to the whole graph."""
     grid = _test_maps(seed)
     rng = np.random.default_rng(seed)
     free_cells = np.argwhere(~grid)

@@ -20,7 +20,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sandreg._atomic import check_writable
+    from sandreg._extras import require
     from sandreg.errors import OptionError
+
+    require("torch", "sandreg export-onnx")
+    require("onnx", "sandreg export-onnx")
+    if args.precision == "int8":
+        require("onnxruntime", "sandreg export-onnx --precision int8 (its quantiser)")
     from sandreg.models.checkpoint import read_checkpoint
     from sandreg.models.export import export_onnx
 

@@ -103,6 +103,23 @@ def _install_sigterm_handler() -> Any:
     return None
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Log lines to whatever ``sys.stderr`` is when they are written (so that a caller that
+    redirects it, as ``main`` called from Python may be, gets them too)."""
+
+    def __init__(self, fmt: str) -> None:
+        super().__init__()
+        self.setFormatter(logging.Formatter(fmt))
+
+    @property
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value: Any) -> None:
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _sigterm_received.clear()
     old = _install_sigterm_handler()
@@ -116,16 +133,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2),
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    root = logging.getLogger()
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        root.addHandler(_StderrHandler("%(levelname)s %(name)s: %(message)s"))
+    root.setLevel(logging.WARNING - 10 * min(args.verbose, 2))
     # progress lines of long runs (the exact oracle on large maps): plain, on stderr
     progress = logging.getLogger("sandreg.progress")
-    if not progress.handlers:
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("%(message)s"))
-        progress.addHandler(handler)
+    if not any(isinstance(h, _StderrHandler) for h in progress.handlers):
+        progress.addHandler(_StderrHandler("%(message)s"))
     progress.setLevel(logging.INFO)
     progress.propagate = False
     name = f"sandreg {args.command}"

@@ -117,6 +117,9 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
 
+    from sandreg._extras import require
+
+    require("torch", "sandreg train")
     from sandreg._atomic import check_writable_folder
     from sandreg.data.store import Dataset
     from sandreg.models.field import FIELD_PRESETS

@@ -47,10 +47,6 @@ Progress = Callable[[str], None]
 FULL_GRAPH_CORNERS = 4000
 """Maps with at most this many corners always use the whole graph."""
 
-PARALLEL_CORNERS = 3000
-"""Maps with more corners than this use numba's kernels on threads (the GIL released);
-smaller ones the ahead-of-time kernels, serially, when the build has them."""
-
 GRAPH_SECONDS = 3.0
 """Larger maps use the whole graph when its build is estimated to take less than this."""
 
@@ -200,10 +196,10 @@ class VisibilityGraph:
 
     @property
     def _k(self) -> Kernels:
-        return kernels(parallel=self.n_corners > PARALLEL_CORNERS)
+        return kernels()
 
     def _workers(self) -> int:
-        return _threads() if self._k.source == "jit" else 1  # AOT kernels hold the GIL
+        return _threads()
 
     def _tables(self) -> tuple[np.ndarray, ...]:
         tables = self._cache.get("tables")

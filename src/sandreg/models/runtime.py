@@ -24,13 +24,13 @@ import json
 import os
 import time
 from importlib import resources
-from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sandreg._extras import MissingExtra, available, install_hint, require
 from sandreg.errors import OptionError, SandregError
 from sandreg.models.field_pairs import BAND_PX, BAND_REL, FieldPairPredictor
 from sandreg.models.pairs import NetworkPairPredictor
@@ -117,8 +117,7 @@ class OnnxPredictor(NetworkPairPredictor):
         spin: bool = False,
         lengths: str = "region",
     ) -> None:
-        import onnxruntime as ort
-
+        ort = require("onnxruntime", "the onnx runtime")
         p = _onnx_file(path, "onnx")
         opts = ort.SessionOptions()
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
@@ -250,7 +249,7 @@ class _OpenVinoGraph:
         precision: str,
         warm_batch: int = 0,
     ) -> None:
-        import openvino as ov
+        ov = require("openvino", "the openvino runtime")
         from openvino.preprocess import PrePostProcessor
 
         if precision not in OPENVINO_PRECISIONS:
@@ -393,11 +392,11 @@ def openvino_has_bf16(core: Any = None) -> bool:
 
 
 def onnxruntime_available() -> bool:
-    return find_spec("onnxruntime") is not None
+    return available("onnxruntime")
 
 
 def openvino_available() -> bool:
-    return find_spec("openvino") is not None
+    return available("openvino")
 
 
 def resolve_runtime(runtime: str, device: str, weights: str | os.PathLike[str] | None) -> str:
@@ -417,6 +416,11 @@ def resolve_runtime(runtime: str, device: str, weights: str | os.PathLike[str] |
                 runtime = "onnx"
             elif openvino_available():
                 runtime = "openvino"
+        if runtime == "torch" and suffix != ".pt" and on_cpu and not available("torch"):
+            raise MissingExtra(
+                "the learned planners need a network runtime (ONNX Runtime or OpenVINO), "
+                f"and none is installed: {install_hint('openvino')}"
+            )
         if suffix == ".onnx" and runtime == "torch":
             runtime = "onnx"  # its own clear error below
     if runtime in ("onnx", "openvino"):
@@ -430,9 +434,15 @@ def resolve_runtime(runtime: str, device: str, weights: str | os.PathLike[str] |
                 "(see sandreg export-onnx)"
             )
         if runtime == "onnx" and not onnxruntime_available():
-            raise OptionError("the onnx runtime needs onnxruntime (pip install onnxruntime)")
+            raise MissingExtra(
+                f"the onnx runtime needs onnxruntime, which is not installed: "
+                f"{install_hint('onnxruntime')}"
+            )
         if runtime == "openvino" and not openvino_available():
-            raise OptionError("the openvino runtime needs openvino (pip install openvino)")
+            raise MissingExtra(
+                f"the openvino runtime needs openvino, which is not installed: "
+                f"{install_hint('openvino')}"
+            )
     if runtime == "torch" and suffix == ".onnx":
         raise OptionError("the torch runtime needs .pt weights, not an .onnx file")
     return runtime
@@ -460,8 +470,7 @@ def load_predictor(
     if chosen == "onnx":
         return OnnxPredictor(weights, batch_size=batch_size or 8, threads=threads, lengths=lengths)
     check_device(device)
-    import torch
-
+    torch = require("torch", "the torch runtime (.pt weights, CUDA devices)")
     from sandreg.models.checkpoint import load_model
     from sandreg.models.inference import Predictor
 
@@ -477,8 +486,9 @@ def load_predictor(
 
 def check_device(device: str) -> None:
     """Refuse a device this machine does not have, with one clear line."""
-    import torch
-
+    if device == "cpu":
+        return
+    torch = require("torch", f"device {device!r}")
     try:
         dev = torch.device(device)
     except RuntimeError:
