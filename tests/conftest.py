@@ -52,6 +52,14 @@ def tiny_field_onnx(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return export_onnx(root / "f.onnx", root / "f.pt", precision="fp32")
 
 
+def some_slow(values, fast: int) -> list:
+    """Parameters for ``pytest.mark.parametrize``: the first ``fast`` of ``values`` run by
+    default, the rest only in the slow set (``-m slow``)."""
+    return [
+        v if k < fast else pytest.param(v, marks=pytest.mark.slow) for k, v in enumerate(values)
+    ]
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -98,36 +98,17 @@ def ref_shortest_path(grid: np.ndarray, a, b) -> float:
     return math.inf
 
 
-_ALL_PAIRS = None
-
-
 def ref_corner_edges(occupied: np.ndarray) -> set[tuple[int, int]]:
     """Every taut visible corner pair, by testing all pairs (the oracle's original method)."""
-    global _ALL_PAIRS
-    from numba import njit
-
     from sandreg.geometry.oracle import convex_corners
-    from sandreg.geometry.segments import FIXED_SCALE, segment_free_fixed
+    from sandreg.geometry.segments import FIXED_SCALE, segments_free_fixed
 
-    if _ALL_PAIRS is None:
-
-        @njit
-        def all_pairs(occ, corners, quad, s):  # type: ignore[no-untyped-def]
-            out = [(0, 0)]
-            out.pop()
-            for i in range(corners.shape[0]):
-                for j in range(i + 1, corners.shape[0]):
-                    dx = corners[j, 0] - corners[i, 0]
-                    dy = corners[j, 1] - corners[i, 1]
-                    p = dx * dy
-                    if p * quad[i, 0] * quad[i, 1] > 0 or p * quad[j, 0] * quad[j, 1] > 0:
-                        continue
-                    xi, yi = corners[i, 0] * s, corners[i, 1] * s
-                    if segment_free_fixed(occ, xi, yi, corners[j, 0] * s, corners[j, 1] * s):
-                        out.append((i, j))
-            return out
-
-        _ALL_PAIRS = all_pairs
     occ = np.ascontiguousarray(occupied, dtype=np.bool_)
     corners, quad = convex_corners(occ)
-    return set(_ALL_PAIRS(occ, corners, quad, FIXED_SCALE))
+    i, j = np.triu_indices(len(corners), 1)
+    d = corners[j] - corners[i]
+    p = d[:, 0] * d[:, 1]
+    taut = (p * quad[i, 0] * quad[i, 1] <= 0) & (p * quad[j, 0] * quad[j, 1] <= 0)
+    i, j = i[taut], j[taut]
+    free = segments_free_fixed(occ, corners[i] * FIXED_SCALE, corners[j] * FIXED_SCALE)
+    return set(zip(i[free].tolist(), j[free].tolist()))

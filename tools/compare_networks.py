@@ -4,7 +4,7 @@ python tools/compare_networks.py OLD.onnx NEW.onnx
 
 Part 1: 4 maps of each new family (seeds 100-103, 6 goals 4 px clear of obstacles), the
 default (refined) planner, seed 0. Part 2: the bundled scenarios, refined and raw, seeds
-0-4. The optimum is the oracle's. Prints Markdown tables (docs/MODEL.md, issue 10).
+0-4. The optimum is the oracle's. Prints Markdown tables (docs/MODEL.md).
 """
 
 from __future__ import annotations

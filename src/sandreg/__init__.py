@@ -10,13 +10,6 @@ Quick start::
 
 __version__ = "0.1.0"
 
-from sandreg import _numba_cache
-
-try:  # before numba is imported: a read-only install with an unwritable HOME must work too
-    _numba_cache.configure()
-except Exception:  # pragma: no cover - never let the cache set-up stop an import
-    pass
-
 from sandreg.errors import GoalError, MapError, SandregError
 from sandreg.maps import OccupancyMap, WorldFrame, load_map
 from sandreg.planners import TourResult, get_planner, list_planners, plan_tour

@@ -18,7 +18,7 @@ from sandreg.planners.base import TourResult
 
 
 def _subplots(*args: Any, **kwargs: Any) -> tuple[Any, Any]:
-    """A figure on the Agg canvas and its axes, without pyplot (0.1 s less to import, and no
+    """A figure on the Agg canvas and its axes, without pyplot (quicker to import, and no
     global figure state to leak)."""
     from sandreg._extras import require
 
@@ -134,7 +134,7 @@ def save_tour_image(
 ) -> None:
     """Write a PNG of the map, the numbered goals and the closed path (atomically).
 
-    Drawn with Pillow alone (matplotlib's import is 0.3 s of a small plan's wait): obstacles
+    Drawn with Pillow alone (matplotlib's import would be much of a small plan's wait): obstacles
     black, free white, unknown grey; each leg's predicted region tinted under the path; the
     path orange, legs that needed a fallback dashed magenta; goals red with their numbers.
     Maps with unknown space are cropped to the known part and the goals.

@@ -1,10 +1,11 @@
-"""Bad values for every option of every command (issue 12): exit 2, exactly one line on
+"""Bad values for every option of every command: exit 2, exactly one line on
 stderr naming the option or file, no traceback, nothing left in the working folder (where
 every output points) and the inputs untouched.
 
 The table runs the CLI's ``main`` in-process (a case costs milliseconds); the cases that
 need a folder the user cannot write run in one child process as an unprivileged user
-(``conftest.unprivileged``), since root may write anywhere.  Placeholders in the cases:
+(``conftest.unprivileged``), since root may write anywhere (``-m slow``), and in this process
+with that folder unwritable to the commands' permission checks.  Placeholders in the cases:
 
 ``{ds}`` a valid dataset, ``{file}`` a text file, ``{dir}`` an empty folder, ``{missing}`` a
 path that does not exist, ``{png}`` a valid map, ``{dirpng}`` a folder named ``.png``,
@@ -16,10 +17,12 @@ file, ``{ro}`` a folder nobody may write (only in ``UNWRITABLE``).
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import logging
 import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -414,6 +417,34 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     }
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_parser_and_one_shipped_model() -> Iterator[None]:
+    """What every in-process case repeats, done once for the module: ``main`` builds its
+    whole parser (every command's module and options: ~10 ms a call), and ``evaluate``
+    loads the shipped network before it looks at ``--data`` (~0.3 s a call).  The same
+    parser, and the same loaded shipped model, serve every case (the cases give other
+    weights as files, which load as always)."""
+    import sandreg.cli.main as cli
+    from sandreg.models import checkpoint
+
+    parser = cli.build_parser()
+    real_load = checkpoint.load_model
+    shipped: dict[str, object] = {}
+
+    def load_model(weights=None, *args, **kwargs):
+        if weights is not None or args or set(kwargs) - {"device"}:
+            return real_load(weights, *args, **kwargs)
+        device = kwargs.get("device", "cpu")
+        if device not in shipped:
+            shipped[device] = real_load(None, device=device)
+        return shipped[device]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cli, "build_parser", lambda: parser)
+        mp.setattr(checkpoint, "load_model", load_model)
+        yield
+
+
 def _snapshot(root: Path) -> list[tuple[str, int]]:
     return sorted(
         (str(p.relative_to(root)), p.stat().st_size if p.is_file() else -1) for p in root.rglob("*")
@@ -483,6 +514,7 @@ print(json.dumps(results))
 """
 
 
+@pytest.mark.slow
 def test_unwritable_output_folders_as_a_user(inputs, tmp_path) -> None:
     """Every command that writes, pointed into a folder the user may not write (as root,
     run as ``nobody``): exit 2, one line, nothing written."""
@@ -508,3 +540,42 @@ def test_unwritable_output_folders_as_a_user(inputs, tmp_path) -> None:
             failures.append(f"{' '.join(args)}: {exc}")
     assert not failures, "\n".join(failures)
     assert list(Path(inputs["ro"]).iterdir()) == [] and list(work.iterdir()) == []
+
+
+@pytest.mark.parametrize(("args", "named"), UNWRITABLE, ids=[" ".join(a) for a, _ in UNWRITABLE])
+def test_unwritable_output_folder_in_process(inputs, workdir, monkeypatch, args, named) -> None:
+    """The test above in this process: ``{ro}`` is unwritable as for a user who may not
+    write there (root may write anywhere): the permission checks (``os.access``) say so and
+    making a folder in it fails with EACCES; whatever a command wrote there anyway is seen.
+    Exit 2, one line naming the folder, nothing written there or in the working folder,
+    the inputs untouched."""
+    ro = Path(inputs["ro"]).resolve()
+    real_access, real_mkdir = os.access, os.mkdir
+
+    def inside(path: object) -> bool:
+        if isinstance(path, int):
+            return False
+        p = Path(os.fsdecode(path)).resolve()  # type: ignore[arg-type]
+        return p == ro or ro in p.parents
+
+    def access(path, mode, *a, **kw) -> bool:
+        if mode & os.W_OK and inside(path):
+            return False
+        return real_access(path, mode, *a, **kw)
+
+    def mkdir(path, *a, **kw) -> None:
+        if inside(Path(os.fsdecode(path)).parent):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(path))
+        real_mkdir(path, *a, **kw)
+
+    monkeypatch.setattr(os, "access", access)
+    monkeypatch.setattr(os, "mkdir", mkdir)
+    before = _snapshot(Path(inputs["_root"]))
+    try:
+        code, stderr = invoke(_fill(args, inputs))
+        _check(code, stderr.replace(inputs["ro"], "{ro}"), "{" + named + "}")
+        assert list(ro.iterdir()) == [] and list(workdir.iterdir()) == [], "files left behind"
+        assert _snapshot(Path(inputs["_root"])) == before, "an input was changed"
+    finally:  # the next case starts from an empty {ro}
+        for left in ro.iterdir():
+            shutil.rmtree(left) if left.is_dir() else left.unlink()

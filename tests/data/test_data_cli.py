@@ -1,16 +1,14 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+
+import pytest
+
+from clirun import sandreg
+from sandreg.data.store import Dataset
 
 
-def sandreg(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sandreg", *args], capture_output=True, text=True, timeout=300
-    )
-
-
+@pytest.mark.slow
 def test_generate_show_stats(tmp_path) -> None:
     r = sandreg(
         "data",
@@ -40,6 +38,38 @@ def test_generate_show_stats(tmp_path) -> None:
         assert (tmp_path / "ds" / f).stat().st_size > 1000
 
 
+def test_generate_show_stats_small(tmp_path) -> None:
+    """The fast version of the above: small maps, fewer samples (``stats`` on a small
+    dataset: test_stats_writes_all_three_files_or_none)."""
+    r = sandreg(
+        "data",
+        "generate",
+        "--out",
+        str(tmp_path / "ds"),
+        "--n",
+        "6",
+        "--seed",
+        "1",
+        "--size",
+        "64",
+        "--families",
+        "blocks,maze,rooms_doors",
+        "--workers",
+        "2",
+        "--shard-size",
+        "2",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "6 samples in 3 shards" in r.stdout and "samples/s" in r.stdout
+    r = sandreg("data", "show", str(tmp_path / "ds"), "--n", "4", "--out", str(tmp_path / "g.png"))
+    assert r.returncode == 0, r.stderr
+    assert "(4 samples)" in r.stdout
+    assert (tmp_path / "g.png").stat().st_size > 5000
+    ds = Dataset.open(tmp_path / "ds")
+    assert len(ds) == 6 and {s.family for s in ds} <= {"blocks", "maze", "rooms_doors"}
+    assert ds[0].occupied.shape == (64, 64) and ds.manifest["build"]["workers"] == 2
+
+
 def test_errors_name_the_file(tmp_path) -> None:
     r = sandreg("data", "stats", str(tmp_path / "missing"))
     assert r.returncode == 2 and "missing" in r.stderr
@@ -59,8 +89,11 @@ def test_stats_writes_all_three_files_or_none(tmp_path, monkeypatch, capsys) -> 
     from sandreg import _json
     from sandreg.cli.main import main
     from sandreg.data.build import generate_dataset
+    from sandreg.data.generate import GeneratorConfig
 
-    generate_dataset(tmp_path / "ds", 12, seed=3, workers=1)
+    # what is written does not depend on the samples: a few small ones
+    config = GeneratorConfig(size=64, families=("blocks", "maze"))
+    generate_dataset(tmp_path / "ds", 4, seed=3, config=config, workers=1)
     out = tmp_path / "report"
 
     def full(*args, **kwargs):
@@ -77,3 +110,10 @@ def test_stats_writes_all_three_files_or_none(tmp_path, monkeypatch, capsys) -> 
         "length_hist.png",
         "stats.json",
     ]
+    # what they hold: the counts of the whole dataset, two histograms
+    st = json.loads((out / "stats.json").read_text())
+    assert st["n"] == 4 and sum(st["splits"].values()) == 4
+    assert sum(sum(v.values()) for v in st["families"].values()) == 4
+    for f in ("length_hist.png", "detour_hist.png"):
+        assert (out / f).stat().st_size > 1000
+    assert "samples  4" in capsys.readouterr().out

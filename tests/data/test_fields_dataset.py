@@ -8,7 +8,9 @@ import sys
 
 import numpy as np
 import pytest
+from forkrun import needs_fork, sandreg_forked
 
+from clirun import sandreg
 from sandreg.data.build import derive_fields, generate_dataset
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.store import Dataset
@@ -18,13 +20,21 @@ from sandreg.geometry.fields import geodesic_field
 @pytest.fixture(scope="module")
 def source(tmp_path_factory):
     root = tmp_path_factory.mktemp("src") / "d"
-    config = GeneratorConfig(size=64, families=("rooms_doors", "maze", "blocks"))
+    config = GeneratorConfig(size=64, families=("rooms_doors", "maze", "blocks"), n_candidates=12)
     generate_dataset(root, 9, seed=4, config=config, shard_size=4, workers=1)
     return Dataset.open(root)
 
 
-def test_fields_are_the_exact_fields_of_each_samples_start(source, tmp_path) -> None:
-    ds = derive_fields(source.root, tmp_path / "f", shard_size=4, workers=1)
+@pytest.fixture(scope="module")
+def whole(source, tmp_path_factory) -> Dataset:
+    """The fields of the whole source, shards of 4, one worker."""
+    return derive_fields(
+        source.root, tmp_path_factory.mktemp("whole") / "f", shard_size=4, workers=1
+    )
+
+
+def test_fields_are_the_exact_fields_of_each_samples_start(source, whole) -> None:
+    ds = whole
     assert len(ds) == len(source)
     assert np.array_equal(ds.split_codes(), source.split_codes())  # splits follow the maps
     for k in (0, 4, 8):
@@ -43,8 +53,7 @@ def test_fields_are_the_exact_fields_of_each_samples_start(source, tmp_path) -> 
     assert source[0].distance_field is None
 
 
-def test_the_first_n_samples_are_the_whole_runs_first_shards(source, tmp_path) -> None:
-    whole = derive_fields(source.root, tmp_path / "whole", shard_size=4, workers=1)
+def test_the_first_n_samples_are_the_whole_runs_first_shards(source, whole, tmp_path) -> None:
     part = derive_fields(source.root, tmp_path / "part", n=8, shard_size=4, workers=1)
     assert len(part) == 8 and part.manifest["params"]["n"] == 8
     for name in ("shard-00000.npz", "shard-00001.npz"):
@@ -55,8 +64,8 @@ def test_the_first_n_samples_are_the_whole_runs_first_shards(source, tmp_path) -
         derive_fields(source.root, tmp_path / "none", n=0)
 
 
-def test_a_killed_run_resumes_to_the_same_bytes(source, tmp_path) -> None:
-    whole = derive_fields(source.root, tmp_path / "whole", shard_size=4, workers=1)
+@pytest.mark.slow
+def test_a_killed_run_resumes_to_the_same_bytes(source, whole, tmp_path) -> None:
     env = {**os.environ, "SANDREG_TEST_KILL_AT": "shard-recorded@1"}
     cmd = [sys.executable, "-m", "sandreg", "data", "fields", "--data", str(source.root)]
     cmd += ["--out", str(tmp_path / "cut"), "--shard-size", "4", "--workers", "1"]
@@ -69,14 +78,32 @@ def test_a_killed_run_resumes_to_the_same_bytes(source, tmp_path) -> None:
         assert (tmp_path / "cut" / name).read_bytes() == (whole.root / name).read_bytes()
 
 
+@needs_fork
+def test_a_killed_run_resumes_to_the_same_bytes_fast(source, whole, tmp_path) -> None:
+    """The fast version of the above: ``main`` killed in a forked copy of this process,
+    resumed in-process."""
+    args = ["data", "fields", "--data", str(source.root), "--out", str(tmp_path / "cut")]
+    args += ["--shard-size", "4", "--workers", "1"]
+    r = sandreg_forked(*args, env={"SANDREG_TEST_KILL_AT": "shard-recorded@1"})
+    assert r.returncode == -9, r.stderr[-2000:]
+    assert sorted(p.name for p in (tmp_path / "cut").glob("shard-*")) == [
+        "shard-00000.npz",
+        "shard-00001.npz",
+    ]
+    r = sandreg(*args)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "9 samples in 3 shards" in r.stdout and "built    1 samples" in r.stdout
+    for name in ("shard-00000.npz", "shard-00001.npz", "shard-00002.npz"):
+        assert (tmp_path / "cut" / name).read_bytes() == (whole.root / name).read_bytes()
+
+
 def test_bad_input_is_one_line_and_leaves_nothing(source, tmp_path) -> None:
-    base = [sys.executable, "-m", "sandreg", "data", "fields"]
     for args, word in [
         (["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")], "nowhere"),
         (["--data", str(source.root), "--out", str(source.root)], "--out"),
         (["--data", str(source.root), "--out", str(tmp_path / "o"), "--n", "0"], "--n"),
     ]:
-        r = subprocess.run(base + args, capture_output=True, text=True, timeout=120)
+        r = sandreg("data", "fields", *args)
         assert r.returncode == 2 and word in r.stderr, r.stderr
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()

@@ -21,41 +21,62 @@ def test_families_are_seeded_and_connected(family) -> None:
     assert n == 1 and 0.02 < a.mean() < 0.8
 
 
+def _assert_exact_labels(s) -> None:
+    """Length recomputed independently, path inside the band, goals and discs free."""
+    h, w = s.occupied.shape
+    length, _ = shortest_path(s.occupied, s.start, s.goal)  # a fresh oracle run
+    assert s.length == pytest.approx(length, rel=1e-3)
+    assert path_length(s.path) == pytest.approx(s.length, rel=1e-9)
+    assert path_free(s.occupied, s.path)
+    # the whole polyline lies inside the region label
+    pts = np.vstack(
+        [a + t * (b - a) for a, b in zip(s.path[:-1], s.path[1:]) for t in np.linspace(0, 1, 50)]
+    )
+    rows = np.clip(pts[:, 1].astype(int), 0, h - 1)
+    cols = np.clip(pts[:, 0].astype(int), 0, w - 1)
+    assert s.region[rows, cols].all()
+    for g in (s.start, s.goal):
+        r, c = int(g[1]), int(g[0])
+        assert not s.occupied[r, c]
+        # the drawn disc stays in free space
+        rr, cc = np.mgrid[0:h, 0:w]
+        disc = np.hypot(cc + 0.5 - g[0], rr + 0.5 - g[1]) <= GOAL_RADIUS_PX
+        assert not s.occupied[disc].any()
+    assert s.euclidean > 0 and s.detour >= 1 - 1e-9
+
+
+@pytest.mark.slow
 def test_two_hundred_samples_have_exact_labels() -> None:
     """Lengths recomputed independently, paths inside the band, goals free."""
     config = GeneratorConfig()
     for k in range(200):
+        _assert_exact_labels(make_sample(k, 777, config))
+
+
+def test_samples_have_exact_labels() -> None:
+    """The fast version of the above: 20 samples on small maps, of every family in turn
+    (full-size maps: the slow test)."""
+    families = list_families()
+    for k in range(20):
+        config = GeneratorConfig(size=64, families=(families[k % len(families)],))
         s = make_sample(k, 777, config)
-        length, _ = shortest_path(s.occupied, s.start, s.goal)  # a fresh oracle run
-        assert s.length == pytest.approx(length, rel=1e-3)
-        assert path_length(s.path) == pytest.approx(s.length, rel=1e-9)
-        assert path_free(s.occupied, s.path)
-        # the whole polyline lies inside the region label
-        pts = np.vstack(
-            [
-                a + t * (b - a)
-                for a, b in zip(s.path[:-1], s.path[1:])
-                for t in np.linspace(0, 1, 50)
-            ]
-        )
-        rows = np.clip(pts[:, 1].astype(int), 0, 255)
-        cols = np.clip(pts[:, 0].astype(int), 0, 255)
-        assert s.region[rows, cols].all()
-        for g in (s.start, s.goal):
-            r, c = int(g[1]), int(g[0])
-            assert not s.occupied[r, c]
-            # the drawn disc stays in free space
-            rr, cc = np.mgrid[0:256, 0:256]
-            disc = np.hypot(cc + 0.5 - g[0], rr + 0.5 - g[1]) <= GOAL_RADIUS_PX
-            assert not s.occupied[disc].any()
-        assert s.euclidean > 0 and s.detour >= 1 - 1e-9
+        assert s.occupied.shape == (64, 64) and s.family == config.families[0]
+        _assert_exact_labels(s)
 
 
+@pytest.mark.slow
 def test_same_seed_same_sample_and_families_mix() -> None:
-    cfg = GeneratorConfig(families=("maze", "blocks"))
+    _check_same_seed_and_mix(GeneratorConfig(families=("maze", "blocks")), 20)
+
+
+def test_same_seed_same_sample_and_families_mix_small() -> None:
+    _check_same_seed_and_mix(GeneratorConfig(families=("maze", "blocks"), size=64), 8)
+
+
+def _check_same_seed_and_mix(cfg: GeneratorConfig, n: int) -> None:
     a, b = make_sample(3, 9, cfg), make_sample(3, 9, cfg)
     assert np.array_equal(a.occupied, b.occupied) and a.length == b.length
-    fams = {make_sample(k, 9, cfg).family for k in range(20)}
+    fams = {make_sample(k, 9, cfg).family for k in range(n)}
     assert fams == {"maze", "blocks"}
     with pytest.raises(RegistryError, match="choose from"):
         GeneratorConfig(families=("nope",))

@@ -13,7 +13,10 @@ from pathlib import Path
 
 import pytest
 
+# a Ray cluster per case (about 15 s each): CI runs them; the reaper that makes them pass is
+# tested fast in test_reaper.py, the ray executor's logic in test_store.py
 pytestmark = [
+    pytest.mark.slow,
     pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed"),
     pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc"),
 ]

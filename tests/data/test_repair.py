@@ -8,6 +8,7 @@ import json
 import logging
 import multiprocessing
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,15 +16,16 @@ import time
 from pathlib import Path
 
 import pytest
+from forkrun import sandreg_forked
 
 from procs import alive, children
 from sandreg.data import build
-from sandreg.data.build import generate_dataset
+from sandreg.data.build import _process_executor, generate_dataset
 from sandreg.data.generate import GeneratorConfig
 from sandreg.data.store import Dataset
 
 CONFIG = GeneratorConfig(families=("blocks", "gaps"), size=64)
-N, SHARD = 24, 4  # six shards
+N, SHARD = 12, 2  # six shards
 SHARDS = [f"shard-{i:05d}.npz" for i in range(N // SHARD)]
 
 
@@ -63,11 +65,18 @@ def _empty_npz(path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "damage", [_truncate, _flip, lambda p: _flip(p, 0.02), lambda p: _flip(p, 0.99), _empty_npz]
+    "damage",
+    [
+        _truncate,
+        _flip,
+        pytest.param(lambda p: _flip(p, 0.02), marks=pytest.mark.slow),
+        pytest.param(lambda p: _flip(p, 0.99), marks=pytest.mark.slow),
+        pytest.param(_empty_npz, marks=pytest.mark.slow),
+    ],
 )
 def test_a_damaged_shard_of_a_complete_dataset_is_rebuilt(damage, clean, tmp_path, caplog):
     out = tmp_path / "ds"
-    _generate(out)
+    shutil.copytree(clean, out)  # what _generate(out) writes: the same bytes
     damage(out / SHARDS[2])
     with caplog.at_level(logging.WARNING, logger="sandreg"):
         _generate(out)
@@ -94,12 +103,16 @@ needs_fork = pytest.mark.skipif(
 
 
 @needs_fork
-@pytest.mark.parametrize("damage", [_truncate, _flip])
 @pytest.mark.parametrize(
-    "spec",
+    ("spec", "damage"),
     [
-        "shard-recorded@3",  # shards 0-3 written and recorded in the incomplete manifest
-        "shard-written@3",  # shard 3 written but not yet recorded: checked by decoding it
+        # shards 0-3 written and recorded in the incomplete manifest
+        pytest.param("shard-recorded@3", _truncate, marks=pytest.mark.slow),
+        pytest.param("shard-recorded@3", _flip, marks=pytest.mark.slow),
+        # shard 3 written but not yet recorded: checked by decoding it (shard 1 by its
+        # recorded checksum)
+        pytest.param("shard-written@3", _truncate, marks=pytest.mark.slow),
+        ("shard-written@3", _flip),
     ],
 )
 def test_a_damaged_shard_of_a_killed_run_is_rebuilt(spec, damage, clean, tmp_path, caplog):
@@ -152,18 +165,26 @@ def test_a_run_killed_before_its_first_shard_does_not_block_the_folder(tmp_path,
     assert_same_as(out, clean)
 
 
-def test_a_different_dataset_with_shards_is_still_refused(tmp_path) -> None:
+def test_a_different_dataset_with_shards_is_still_refused(tmp_path, clean) -> None:
     from sandreg.data.store import DataError
 
     out = tmp_path / "ds"
-    _generate(out, seed=1)
+    shutil.copytree(clean, out)  # seed 3
     with pytest.raises(DataError, match="holds a different dataset"):
         _generate(out, seed=2)
+    # an incomplete run of another dataset that wrote a shard is refused too
+    doc = json.loads((out / "manifest.json").read_text())
+    doc.update(status="incomplete", finished={"0": doc["shards"][0]["sha256"]})
+    (out / "manifest.json").write_text(json.dumps(doc))
+    with pytest.raises(DataError, match="holds a different dataset"):
+        _generate(out, seed=2)
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", *SHARDS]
 
 
 # ---- SIGTERM of a real `sandreg data generate --workers 2` -------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_sigterm_stops_the_workers_and_removes_temporary_files(tmp_path) -> None:
     out = tmp_path / "d"
@@ -236,13 +257,14 @@ def _generate_cli(out: Path, workers: int, kill_at: str) -> subprocess.Completed
     )
 
 
-@pytest.mark.parametrize(
-    ("workers", "kill_at"),
-    [
-        (1, "shard-temp:TERM"),  # the command itself is writing a shard's temporary file
-        (2, "shard-temp:PARENT-TERM"),  # a worker is: the parent stops it, then cleans up
-    ],
-)
+SIGTERM_CASES = [
+    (1, "shard-temp:TERM"),  # the command itself is writing a shard's temporary file
+    (2, "shard-temp:PARENT-TERM"),  # a worker is: the parent stops it, then cleans up
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("workers", "kill_at"), SIGTERM_CASES)
 def test_sigterm_while_a_shard_is_written_leaves_no_temporary_file(
     workers, kill_at, tmp_path
 ) -> None:
@@ -251,3 +273,70 @@ def test_sigterm_while_a_shard_is_written_leaves_no_temporary_file(
     assert r.returncode == 143, r.stderr[-2000:]
     assert r.stderr.strip().splitlines()[-1] == "terminated"
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+@needs_fork
+@pytest.mark.parametrize(("workers", "kill_at"), SIGTERM_CASES)
+def test_sigterm_while_a_shard_is_written_leaves_no_temporary_file_fast(
+    workers, kill_at, tmp_path
+) -> None:
+    """The fast version of the above: the command line's ``main`` in a forked copy of this
+    process, SIGTERM while a shard's temporary file exists: exit 143, ``terminated``, no
+    temporary file left (a worker's included: the parent removes it after stopping it)."""
+    out = tmp_path / "d"
+    args = ["--n", str(N), "--seed", "3", "--families", "blocks,gaps", "--size", "64"]
+    r = sandreg_forked(
+        "data",
+        "generate",
+        "--out",
+        out,
+        *args,
+        "--shard-size",
+        str(SHARD),
+        "--workers",
+        str(workers),
+        env={"SANDREG_TEST_KILL_AT": kill_at},
+    )
+    assert r.returncode == 143, r.stderr[-2000:]
+    assert r.stderr.strip().splitlines()[-1] == "terminated"
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    # no shard was finished: nothing is left that would block the folder
+    assert list(out.iterdir()) == []
+
+
+def _pid_then_sleep(task: tuple[int, str]) -> int:
+    """A worker's task: task 0 ends at once; the others note the worker's pid, then take
+    long."""
+    k, folder = task
+    if k > 0:
+        (Path(folder) / f"{os.getpid()}.{k}").touch()
+        time.sleep(60)
+    return k
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, GeneratorExit])
+def test_the_process_executor_stops_its_busy_workers(stop, tmp_path) -> None:
+    """Unit version of the SIGTERM (and Ctrl-C) tests: interrupted while its workers are
+    busy (Ctrl-C and SIGTERM raise KeyboardInterrupt where it waits; a caller that stops
+    early closes it), the process executor ends its workers at once and re-raises."""
+    tasks = [(k, str(tmp_path)) for k in range(4)]
+    results = _process_executor(_pid_then_sleep, tasks, 2)
+    try:
+        assert next(results) == 0
+        deadline = time.time() + 30
+        while len(list(tmp_path.iterdir())) < 2 and time.time() < deadline:
+            time.sleep(0.02)
+        pids = sorted({int(p.name.split(".")[0]) for p in tmp_path.iterdir()})
+        assert len(pids) == 2, "both workers should be busy"
+        assert len(alive(pids)) == 2
+        t0 = time.perf_counter()
+        if stop is KeyboardInterrupt:
+            with pytest.raises(KeyboardInterrupt):
+                results.throw(KeyboardInterrupt())
+        else:
+            results.close()
+        assert time.perf_counter() - t0 < 2.0
+        assert alive(pids) == []
+    finally:
+        results.close()  # a failed test leaves no sleeping worker either

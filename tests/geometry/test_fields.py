@@ -64,15 +64,23 @@ def test_unjoined_pixels_are_inf_and_bad_goals_are_refused(rng) -> None:
         geodesic_field(occ, np.array([5.5, 5.5]), graph=other)
 
 
-def test_goals_off_the_fixed_point_grid_get_every_pixel(rng) -> None:
+@pytest.mark.parametrize(
+    "pixels", ["near and sampled", pytest.param("all", marks=pytest.mark.slow)]
+)
+def test_goals_off_the_fixed_point_grid_get_every_pixel(pixels, rng) -> None:
     """Goals that 1/65536 px does not represent, on the row, column and diagonal of their
     pixel: every free pixel is finite and equals the oracle, the goal's own pixel included
-    (the bound, the corners and the tests all measure from the rounded goal)."""
+    (the bound, the corners and the tests all measure from the rounded goal).  The fast
+    variant checks the goal's 5x5 pixels and 120 others at random."""
     occ = np.zeros((32, 32), dtype=bool)
     occ[20:24, 4:28] = True
     for goal in (np.array([10.2, 5.5]), np.array([10.2, 10.2]), np.array([7.3, 29.71])):
         field = geodesic_field(occ, goal)
         assert np.isfinite(field[~occ]).all()
         free = np.argwhere(~occ)
+        if pixels != "all":
+            near = np.abs(free - goal[::-1].astype(int)).max(axis=1) <= 2
+            pick = rng.choice(np.flatnonzero(~near), 120, replace=False)
+            free = np.vstack([free[near], free[pick]])
         exact = shortest_paths(occ, np.vstack([goal, free[:, ::-1] + 0.5])).lengths[0, 1:]
         np.testing.assert_allclose(field[free[:, 0], free[:, 1]], exact, rtol=0, atol=1e-9)

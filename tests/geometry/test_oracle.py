@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from conftest import some_slow
 from reference import ref_corner_edges, ref_shortest_path
 from sandreg.geometry import (
     VisibilityGraph,
@@ -135,7 +136,7 @@ def _test_maps(seed: int) -> np.ndarray:
     return grid
 
 
-@pytest.mark.parametrize("seed", range(100))
+@pytest.mark.parametrize("seed", some_slow(range(100), 12))
 def test_sweep_finds_exactly_the_all_pairs_edges(seed: int) -> None:
     """The octant sweep gives the same taut visible edges as testing every corner pair."""
     grid = _test_maps(seed)
@@ -146,7 +147,7 @@ def test_sweep_finds_exactly_the_all_pairs_edges(seed: int) -> None:
 
 
 @pytest.mark.parametrize("handoff", [False, True])
-@pytest.mark.parametrize("seed", range(30))
+@pytest.mark.parametrize("seed", some_slow(range(30), 6))
 def test_a_star_in_ellipses_equals_the_whole_graph(seed: int, handoff: bool, monkeypatch) -> None:
     """The ellipse-bounded A* (large maps) gives the whole graph's lengths, paths included,
     whether it solves every pair itself or hands the long detours to the whole graph."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import some_slow
 from sandreg.maps.netframe import NetworkFrame, resize_to_network
 
 
@@ -23,7 +24,7 @@ def test_enlarging_is_nearest_and_pads_with_obstacles() -> None:
     assert frame.content_shape == (256, 128)
 
 
-@pytest.mark.parametrize("shape", [(1024, 1024), (400, 600), (777, 301), (301, 700)])
+@pytest.mark.parametrize("shape", some_slow([(777, 301), (1024, 1024), (400, 600), (301, 700)], 1))
 def test_shrinking_keeps_every_thin_wall(shape, rng) -> None:
     h, w = shape
     occ = np.zeros(shape, bool)

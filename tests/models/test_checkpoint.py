@@ -6,14 +6,13 @@ from __future__ import annotations
 import dataclasses
 import logging
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 import torch
 
+from clirun import sandreg
 from sandreg.models import checkpoint as ckpt
 from sandreg.models.checkpoint import (
     SEAL_MAGIC,
@@ -40,7 +39,11 @@ def saved(tmp_path) -> Path:
 def _flip(path: Path, pos: int, out: Path) -> Path:
     raw = bytearray(path.read_bytes())
     raw[pos] ^= 0x01
-    out.write_bytes(bytes(raw))
+    if out.is_file() and out.stat().st_size == len(raw):
+        with open(out, "r+b") as fh:  # overwritten in place: a file truncated and written
+            fh.write(raw)  # again is flushed to disk at close (ext4), 700 times a test
+    else:
+        out.write_bytes(bytes(raw))
     return out
 
 
@@ -132,10 +135,9 @@ def test_the_shipped_weights_are_checked_against_their_digest(tmp_path, monkeypa
         load_model()
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sandreg", *args], capture_output=True, text=True, timeout=300
-    )
+def _cli(*args: str):
+    """``sandreg ARGS``, run in this process (tests/clirun.py)."""
+    return sandreg(*args)
 
 
 def test_the_command_line_refuses_a_flipped_byte_in_one_line(saved, tmp_path) -> None:

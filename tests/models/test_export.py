@@ -1,4 +1,7 @@
-"""``sandreg export-onnx``: the exported graph computes what the PyTorch network computes."""
+"""``sandreg export-onnx``: the exported graph computes what the PyTorch network computes.
+
+On the shipped network these are slow; the default run makes the same checks on a tiny
+network of input size 64 (the same graph, of few channels)."""
 
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ def _inputs(n: int = 4) -> torch.Tensor:
     return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)
 
 
+@pytest.mark.slow
 def test_inner_resolution_rewrite_is_exact(model) -> None:
     """Reduce-before-upsample gives the network's own pre-upsampling logits and lengths."""
     x = _inputs()
@@ -39,6 +43,7 @@ def test_inner_resolution_rewrite_is_exact(model) -> None:
     torch.testing.assert_close(length, out.length, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_fp32_export_runs_in_onnxruntime_like_pytorch(model, tmp_path) -> None:
     path = export_onnx(tmp_path / "m.onnx", precision="fp32")
     onnx = OnnxPredictor(path)
@@ -67,3 +72,71 @@ def test_int8_calibrates_on_the_families_a_model_was_trained_on() -> None:
     assert calibration_families(doc) == ("caves", "maze")
     assert calibration_families({"info": doc}) == ("caves", "maze")
     assert calibration_families({"train_families": ["cemp"]}) == tuple(PAPER_FAMILIES)
+
+
+# the default run's versions, on a tiny network
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A tiny network (input size 64, regions at 32) with non-trivial batch-norm statistics,
+    and its checkpoint."""
+    import dataclasses
+
+    from sandreg.models.checkpoint import save_checkpoint
+    from sandreg.models.sreg import SRegNet, preset
+
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(  # the compact network's design (inputs halved), narrow
+        preset("compact"),
+        input_size=64,
+        encoder_channels=(4, 8, 8, 8, 8),
+        head_channels=(4, 4, 4, 4),
+        head_hidden=16,
+    )
+    assert cfg.input_downsample == 2
+    m = SRegNet(cfg)
+    with torch.no_grad():
+        m.train()(torch.rand(4, 3, 64, 64))
+    m.eval()
+    path = tmp_path_factory.mktemp("small") / "m.pt"
+    save_checkpoint(path, m)
+    return m, path
+
+
+def _small_inputs(n: int = 4) -> torch.Tensor:
+    from sandreg.data.sample import render_input
+
+    occ = load_scenario("complex").map.occupied[96:160, 96:160]
+    free = np.argwhere(~occ)[:, ::-1] + 0.5
+    imgs = [render_input(occ, free[7 * k], free[-1 - 5 * k]) for k in range(n)]
+    return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)
+
+
+def test_inner_resolution_rewrite_is_exact_on_a_small_network(small) -> None:
+    m, _ = small
+    x = _small_inputs()
+    seen = {}
+    hook = m.seg_head.register_forward_hook(lambda mod, i, o: seen.update(logits=o))
+    with torch.no_grad():
+        out = m(x)
+        region, length = InnerResolution(m)(x)
+    hook.remove()
+    assert region.shape == (4, 1, 32, 32)
+    torch.testing.assert_close(region, torch.sigmoid(seen["logits"]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(length, out.length, atol=1e-5, rtol=1e-5)
+
+
+def test_fp32_export_of_a_small_network_runs_in_onnxruntime_like_pytorch(small, tmp_path) -> None:
+    m, weights = small
+    path = export_onnx(tmp_path / "m.onnx", weights, precision="fp32")
+    onnx = OnnxPredictor(path, threads=1)
+    assert onnx.input_size == 64
+    x = _small_inputs()
+    region, length = onnx.forward(x.numpy())
+    with torch.no_grad():
+        ref_region, ref_length = InnerResolution(m)(x)
+    np.testing.assert_allclose(length, ref_length.numpy(), rtol=1e-3)  # folded batch norm
+    np.testing.assert_allclose(region, ref_region[:, 0].numpy(), atol=1e-4)
+    meta = onnx.session.get_modelmeta().custom_metadata_map
+    assert meta["precision"] == "fp32" and meta["region_resolution"] == "32"

@@ -1,4 +1,4 @@
-"""The distance-field network (issue 13): model, loss, its pair predictor cross-checked with
+"""The distance-field network: model, loss, its pair predictor cross-checked with
 exact fields, its ONNX export in OpenVINO against torch."""
 
 from __future__ import annotations
@@ -64,6 +64,18 @@ def test_field_loss_is_the_relative_error_plus_the_slope_error() -> None:
     assert float(field_loss(FieldOutput(tilted), t).grad) > 0
 
 
+_EXACT: dict[tuple[bytes, bytes], np.ndarray] = {}
+
+
+def _exact_field(occ: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The exact field of ``goal`` on ``occ`` (a copy), computed once per map and goal: the
+    tests below ask for the same few fields many times."""
+    key = (np.packbits(occ).tobytes() + bytes(str(occ.shape), "ascii"), goal.tobytes())
+    if key not in _EXACT:
+        _EXACT[key] = geodesic_field(occ, goal)
+    return _EXACT[key].copy()
+
+
 class ExactFields(FieldPairPredictor):
     """The pair predictor over the oracle's exact fields in place of a network."""
 
@@ -73,17 +85,33 @@ class ExactFields(FieldPairPredictor):
 
     def _fields(self, maps, goals):  # type: ignore[no-untyped-def]
         self.calls += len(goals)
-        out = np.stack([geodesic_field(m, g) for m, g in zip(maps, goals)]).astype(np.float32)
+        out = np.stack(
+            [
+                _exact_field(np.asarray(m, bool), np.asarray(g, np.float64))
+                for m, g in zip(maps, goals)
+            ]
+        ).astype(np.float32)
         out[~np.isfinite(out)] = 1e4
         return out
 
 
+@pytest.mark.slow
 def test_pair_predictor_on_exact_fields_gives_exact_lengths_and_joined_bands() -> None:
     """With exact fields, a pair's field reading is its exact length (to the bilinear read
     between pixel centres), the band holds the exact shortest path and joins the goals,
     and the fields cost one pass per distinct goal."""
-    sc = load_scenario("complex")
-    goals = sc.goals[:6]
+    _exact_fields_check("complex", 6)
+
+
+def test_pair_predictor_on_exact_fields_of_the_simple_scenario() -> None:
+    """The same on `simple`, 4 goals (6 pairs), whose fields take a tenth of the time of
+    `complex`'s: the default run's version."""
+    _exact_fields_check("simple", 4)
+
+
+def _exact_fields_check(scenario: str, n_goals: int) -> None:
+    sc = load_scenario(scenario)
+    goals = sc.goals[:n_goals]
     ia, ib = np.triu_indices(len(goals), 1)
     pairs = np.stack([goals[ia], goals[ib]], axis=1)
     exact = shortest_paths(sc.map.occupied, goals)

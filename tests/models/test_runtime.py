@@ -1,4 +1,8 @@
-"""The network's runtimes: ONNX against PyTorch, the incremental renderer, torch-freedom."""
+"""The network's runtimes: ONNX against PyTorch, the incremental renderer, torch-freedom.
+
+The comparisons over every pair of a scenario, and the fresh interpreter that plans without
+importing torch, are slow; the default run makes each comparison on a few pairs with one
+compiled copy of each runtime, and plans in this process with torch made unimportable."""
 
 from __future__ import annotations
 
@@ -45,6 +49,7 @@ def torch_predictor():
     return Predictor(load_model(), precision="fp32", batch_size=8, lengths="regression")
 
 
+@pytest.mark.slow
 def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
     onnx = OnnxPredictor(lengths="regression")  # the network's own outputs, int8 vs fp32
     pt = shipped_onnx_path().parent / "sreg-compact.pt"
@@ -77,6 +82,7 @@ def _complex_pairs() -> tuple[OccupancyMap, np.ndarray]:
     return sc.map, np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
 
 
+@pytest.mark.slow
 def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
     """The float file OpenVINO runs is ``export-onnx --precision fp32`` of the shipped .pt:
     same source hash, and in f32 it computes what ONNX Runtime computes on it (which
@@ -102,6 +108,7 @@ def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
     np.testing.assert_allclose(r_f, r_g, atol=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not openvino_has_bf16(), reason="this CPU has no bfloat16")
 def test_openvino_bf16_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
     """bf16 on the float graph against fp32 PyTorch: the network's own outputs (regression
@@ -154,6 +161,7 @@ def test_thread_policy_runs_the_faster_copy_and_follows_a_change_of_load() -> No
     assert policy.runs == [two.calls, one.calls]
 
 
+@pytest.mark.slow
 def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs() -> None:
     """threads=None keeps a copy per thread count (when the process has several cores), and
     the copies give the same bits, so the choice never changes a plan."""
@@ -177,6 +185,7 @@ def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs() -> N
     assert len(OpenVinoPredictor(threads=2).graph.policy.requests) == 1
 
 
+@pytest.mark.slow
 def test_openvino_batches_of_any_size_agree(rng) -> None:
     """One compiled model takes any batch size: a pair alone gets what it gets in a batch."""
     occ, pairs = _complex_pairs()
@@ -245,6 +254,7 @@ def test_predictions_come_back_in_the_map_frame() -> None:
     assert pred.lengths[0] == pytest.approx(exact, rel=0.03)
 
 
+@pytest.mark.slow
 def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
     a, b = rng.uniform(0, 100, (2, 50, 2))
     raw = np.hypot(*(b - a).T) * rng.uniform(0.5, 1.5, 50)
@@ -260,6 +270,7 @@ def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
     assert np.all(pred.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
 
 
+@pytest.mark.slow
 def test_runtime_choice() -> None:
     fast = "openvino" if openvino_has_bf16() else "onnx"
     assert resolve_runtime("auto", "cpu", None) == fast
@@ -281,6 +292,7 @@ def test_runtime_choice() -> None:
             resolve_runtime(*args)
 
 
+@pytest.mark.slow
 def test_planning_never_imports_torch(tmp_path) -> None:
     code = (
         "import sys, sandreg\n"
@@ -295,6 +307,7 @@ def test_planning_never_imports_torch(tmp_path) -> None:
     assert "sreg" in (tmp_path / "o.json").read_text()
 
 
+@pytest.mark.slow
 def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
     """Every pair of `complex`: the default lengths (a real path kept to the predicted region)
     against the exact oracle, and against the regression head's."""
@@ -317,6 +330,7 @@ def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
         assert np.array_equal(region.regions[k], regression.regions[k])
 
 
+@pytest.mark.slow
 def test_region_lengths_on_threads_equal_one_threads(monkeypatch) -> None:
     """The goals' groups of pairs measured on two threads give one thread's lengths, bit for
     bit, in the pairs' order (random regions: some hold the path, some cut it)."""
@@ -342,7 +356,11 @@ def test_region_lengths_on_threads_equal_one_threads(monkeypatch) -> None:
 
 
 @pytest.mark.parametrize(
-    "name", ["office-500", "complex-crop-120x200"], ids=["larger", "smaller-non-square"]
+    "name",
+    [
+        pytest.param("office-500", marks=pytest.mark.slow, id="larger"),
+        pytest.param("complex-crop-120x200", id="smaller-non-square"),
+    ],
 )
 def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
     """Maps the network sees resized: the lengths are real paths on the map itself (never
@@ -370,3 +388,296 @@ def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
     for k in (0, len(pairs) - 1):
         alone = OnnxPredictor().predict_pairs(OccupancyMap(occ), pairs[k : k + 1])
         assert alone.lengths[0] == pred.lengths[k]
+
+
+# the default run's versions: a few pairs, one compiled copy of each runtime
+
+
+@pytest.fixture(scope="module")
+def onnx_int8() -> OnnxPredictor:
+    """The shipped int8 file in ONNX Runtime (region lengths; ``.using`` for the others)."""
+    return OnnxPredictor()
+
+
+@pytest.fixture(scope="module")
+def ov_f32() -> OpenVinoPredictor:
+    """The shipped float file in OpenVINO, f32, batches of 2, one thread count."""
+    return OpenVinoPredictor(precision="f32", batch_size=2, threads=1, lengths="regression")
+
+
+def _some_pairs(step: int, name: str = "complex") -> tuple[OccupancyMap, np.ndarray]:
+    """Every ``step``-th pair of the goals of scenario ``name``."""
+    sc = load_scenario(name)
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    return sc.map, np.stack([sc.goals[ia], sc.goals[ib]], axis=1)[::step]
+
+
+@pytest.fixture(scope="module")
+def torch_few(torch_predictor):
+    """4 pairs of `complex` (every 17th) and PyTorch's predictions of them: the network's
+    own (regression lengths), and the region lengths the planner uses."""
+    occ, pairs = _some_pairs(17)
+    assert len(pairs) == 4
+    regression = torch_predictor.predict_pairs(occ, pairs)
+    region = torch_predictor.using("region").predict_pairs(occ, pairs)
+    return occ, pairs, regression, region
+
+
+def test_shipped_onnx_matches_the_shipped_pytorch_weights_on_a_few_pairs(
+    torch_predictor, torch_few, onnx_int8
+) -> None:
+    """test_shipped_onnx_matches_the_shipped_pytorch_weights's bounds, on 4 pairs."""
+    pt = shipped_onnx_path().parent / "sreg-compact.pt"
+    meta = onnx_int8.session.get_modelmeta().custom_metadata_map
+    assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    assert meta["precision"] == "int8"
+    occ, pairs, b, b_region = torch_few
+    a = onnx_int8.using("regression").predict_pairs(occ, pairs)
+    for k in range(len(pairs)):
+        assert ((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() >= 0.97
+    rel = np.abs(a.lengths - b.lengths) / b.lengths
+    assert np.median(rel) < 0.02 and rel.max() < 0.10
+    used = onnx_int8.predict_pairs(occ, pairs).lengths
+    np.testing.assert_allclose(used, b_region.lengths, rtol=1e-3)
+    assert isinstance(onnx_int8, PairPredictor) and isinstance(torch_predictor, PairPredictor)
+
+
+def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported_on_two_inputs(
+    ov_f32,
+) -> None:
+    path = shipped_onnx_path("openvino")
+    pt = path.parent / "sreg-compact.pt"
+    assert ov_f32.path == path and ov_f32.meta["precision"] == "fp32"
+    assert ov_f32.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    ort = OnnxPredictor(path, threads=1)
+    sc = load_scenario("complex")
+    x = np.stack([render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 5]) for k in (0, 4)])
+    r_ov, l_ov = ov_f32.forward_uint8(x)
+    r_ort, l_ort = ort.forward_uint8(x)
+    assert r_ov.shape == r_ort.shape == (2, 128, 128)
+    np.testing.assert_allclose(l_ov, l_ort, rtol=1e-4)
+    np.testing.assert_allclose(r_ov, r_ort, atol=1e-4)
+    xf = x.astype(np.float32) / np.float32(255.0)
+    r_f, l_f = ov_f32.forward(xf)
+    r_g, l_g = ort.forward(xf)
+    np.testing.assert_allclose(l_f, l_g, rtol=1e-4)
+    np.testing.assert_allclose(r_f, r_g, atol=1e-4)
+
+
+def test_openvino_batches_of_any_size_agree_on_a_few_pairs(ov_f32) -> None:
+    occ, pairs = _complex_pairs()
+    full = ov_f32.predict_pairs(occ, pairs[:5])  # batches of 2, 2 and 1
+    for k in (0, 3, 4):
+        alone = ov_f32.predict_pairs(occ, pairs[k : k + 1])
+        assert alone.lengths[0] == pytest.approx(full.lengths[k], rel=1e-5)
+        np.testing.assert_allclose(alone.regions[0], full.regions[k], atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def ov_auto() -> OpenVinoPredictor:
+    """What planning runs: the float file at the CPU's precision, a copy per thread count."""
+    return OpenVinoPredictor(lengths="regression")
+
+
+def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs_small(
+    ov_auto,
+) -> None:
+    import os
+
+    occ, pairs = _complex_pairs()
+    counts = [n for n, _ in ov_auto.graph.policy.requests]
+    cores = len(os.sched_getaffinity(0))
+    assert counts == ([cores, 1] if cores > 1 else [1])
+    x = np.stack([PairRenderer(occ.occupied).render(a, b) for a, b in pairs[:2]])
+    got = [ov_auto.graph.policy.requests[i][1].infer({"image": x}) for i in range(len(counts))]
+    for other in got[1:]:
+        assert np.array_equal(other["region"], got[0]["region"])
+        assert np.array_equal(other["length"], got[0]["length"])
+    learned = list(ov_auto.graph.policy.per_item)
+    part = ov_auto.graph.infer(x[:1])
+    assert part["region"].shape[0] == 1 and ov_auto.graph.policy.per_item == learned
+
+
+def test_openvino_threads_given_compiles_one_copy(ov_f32) -> None:
+    assert [n for n, _ in ov_f32.graph.policy.requests] == [1]
+
+
+@pytest.mark.skipif(not openvino_has_bf16(), reason="this CPU has no bfloat16")
+def test_openvino_bf16_matches_the_shipped_pytorch_weights_on_a_few_pairs(
+    torch_few, ov_auto, onnx_int8
+) -> None:
+    """test_openvino_bf16_matches_the_shipped_pytorch_weights's bounds, on 4 pairs."""
+    assert ov_auto.precision.startswith("openvino bf16")
+    occ, pairs, b, _ = torch_few
+    a = ov_auto.predict_pairs(occ, pairs)
+    rel = np.abs(a.lengths - b.lengths) / b.lengths
+    assert np.median(rel) < 0.01 and rel.max() < 0.05
+    agree = [((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() for k in range(len(pairs))]
+    assert min(agree) >= 0.98
+    ov_region = ov_auto.using("region").predict_pairs(occ, pairs)
+    int8_region = onnx_int8.predict_pairs(occ, pairs)
+    rel = np.abs(ov_region.lengths - int8_region.lengths) / int8_region.lengths
+    assert np.median(rel) < 1e-3 and rel.max() < 0.05
+    assert isinstance(ov_auto, PairPredictor)
+
+
+def test_region_lengths_on_a_few_pairs_are_real_paths_close_to_the_exact_ones(
+    onnx_int8,
+) -> None:
+    """test_region_lengths_are_real_paths_close_to_the_exact_ones's bounds, on every 5th
+    pair of `complex` (14 pairs)."""
+    from sandreg.geometry.oracle import shortest_paths
+
+    sc = load_scenario("complex")
+    ia, ib = np.triu_indices(len(sc.goals), 1)
+    ia, ib = ia[::5], ib[::5]
+    pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
+    exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
+    region = onnx_int8.predict_pairs(sc.map, pairs)
+    regression = onnx_int8.using("regression").predict_pairs(sc.map, pairs)
+    assert region.from_region is not None and region.from_region.all()
+    rel = (region.lengths - exact) / exact
+    assert rel.min() >= -1e-9  # a real path is never shorter than the shortest
+    assert np.median(rel) < 0.005 and rel.max() < 0.05
+    rel_regression = np.abs(regression.lengths - exact) / exact
+    assert np.median(rel_regression) > 4 * np.median(rel)
+    for k in (0, 7, 13):
+        assert np.array_equal(region.regions[k], regression.regions[k])
+    # and never below the straight line
+    assert np.all(region.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
+
+
+def test_region_lengths_on_threads_equal_one_threads_on_a_few_pairs(monkeypatch) -> None:
+    """test_region_lengths_on_threads_equal_one_threads on every 9th pair of complex-24
+    (31 pairs in 10 goals' groups)."""
+    import sandreg.geometry.oracle as oracle
+    from sandreg.models.pairs import region_lengths
+
+    occ, pairs = _some_pairs(9, "complex-24")
+    occ = occ.occupied
+    assert len(np.unique(pairs[:, 1], axis=0)) >= 8  # groups for both threads
+    rng = np.random.default_rng(3)
+    coarse = rng.random((len(pairs), 8, 8)) < 0.6  # blobs of 32 px squares
+    regions = np.repeat(np.repeat(coarse, 32, axis=1), 32, axis=2).astype(np.float32)
+    got = {}
+    for threads in (1, 2):
+        monkeypatch.setattr(oracle, "_threads", lambda threads=threads: threads)
+        got[threads] = region_lengths(occ, regions, pairs)
+    assert np.isfinite(got[1]).all()
+    assert np.array_equal(got[1], got[2])
+    order = np.random.default_rng(4).permutation(len(pairs))[:10]
+    monkeypatch.setattr(oracle, "_threads", lambda: 1)
+    assert np.array_equal(region_lengths(occ, regions[order], pairs[order]), got[1][order])
+
+
+def _torch_tainted() -> list[str]:
+    """The loaded sandreg modules that hold torch, or what holds torch, in their globals
+    (a package's own submodules aside)."""
+    import sys
+    import types
+
+    def origin(v: object) -> str:
+        if isinstance(v, types.ModuleType):
+            return v.__name__
+        return str(getattr(v, "__module__", "") or "")
+
+    sandreg = {n: m for n, m in sys.modules.items() if n.startswith("sandreg.") and m}
+    tainted: set[str] = set()
+
+    def holds(name: str, module: types.ModuleType) -> bool:
+        for v in list(vars(module).values()):
+            o = origin(v)
+            if o.startswith(name + "."):  # a package's own submodule
+                continue
+            if o == "torch" or o.startswith("torch.") or o in tainted:
+                return True
+        return False
+
+    while True:
+        more = {n for n, m in sandreg.items() if n not in tainted and holds(n, m)}
+        if not more:
+            return sorted(tainted)
+        tainted |= more
+
+
+def test_planning_in_this_process_needs_no_torch(tmp_path, monkeypatch) -> None:
+    """test_planning_never_imports_torch in this process: ``import torch`` is made to fail
+    (and is recorded), and the loaded sandreg modules that hold torch are unloaded (so
+    that planning must import them afresh, which fails); plan still runs the network."""
+    import builtins
+    import sys
+
+    from clirun import sandreg
+
+    tainted = _torch_tainted()
+    assert "sandreg.models.sreg" in tainted or "sandreg.models.sreg" not in sys.modules
+    for name in tainted:
+        parent, _, child = name.rpartition(".")
+        monkeypatch.delitem(sys.modules, name)
+        if hasattr(sys.modules.get(parent), child):
+            monkeypatch.delattr(sys.modules[parent], child)
+    monkeypatch.setitem(sys.modules, "torch", None)  # import torch: ImportError
+    asked: list[str] = []
+    real_import = builtins.__import__
+
+    def recording_import(name, globals=None, locals=None, fromlist=(), level=0):  # type: ignore[no-untyped-def]
+        if level == 0 and (name == "torch" or name.startswith("torch.")):
+            asked.append(name)
+        return real_import(name, globals, locals, fromlist, level)
+
+    monkeypatch.setattr(builtins, "__import__", recording_import)
+    import sandreg.models.runtime as runtime
+
+    loaded: list[str] = []  # and planning loads the runtime test_runtime_choice expects
+    real_load = runtime.load_predictor
+
+    def recording_load(*args, **kwargs):  # type: ignore[no-untyped-def]
+        predictor = real_load(*args, **kwargs)
+        loaded.append(predictor.name)
+        return predictor
+
+    monkeypatch.setattr(runtime, "load_predictor", recording_load)
+    r = sandreg("plan", "--scenario", "simple", "--json", tmp_path / "o.json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert asked == []
+    assert loaded == ["openvino" if openvino_has_bf16() else "onnx"]
+    assert not any(n in sys.modules for n in tainted)  # none was imported again
+    assert "sreg" in (tmp_path / "o.json").read_text()
+
+
+def test_runtime_choice_without_compiling_the_default() -> None:
+    """test_runtime_choice but for ``load_predictor()`` itself (the default runtime, which
+    test_planning_in_this_process_needs_no_torch sees planning load)."""
+    fast = "openvino" if openvino_has_bf16() else "onnx"
+    assert resolve_runtime("auto", "cpu", None) == fast
+    assert resolve_runtime("auto", "cpu", "mine.onnx") == fast
+    assert resolve_runtime("auto", "cpu", "mine.pt") == "torch"
+    assert resolve_runtime("auto", "cuda", None) == "torch"
+    assert load_predictor(runtime="onnx").name == "onnx"
+    for args, message in [
+        (("onnx", "cuda", None), "CPU only"),
+        (("openvino", "cuda:0", None), "CPU only"),
+        (("onnx", "cpu", "m.pt"), "needs .onnx"),
+        (("openvino", "cpu", "m.pt"), "needs .onnx"),
+        (("torch", "cpu", "m.onnx"), "needs .pt"),
+        (("fast", "cpu", None), "runtime must be"),
+        (("auto", "cpu", "m.txt"), ".pt or .onnx"),
+    ]:
+        with pytest.raises(OptionError, match=message):
+            resolve_runtime(*args)
+
+
+def test_no_predicted_length_is_shorter_than_the_straight_line_on_a_few_pairs(
+    rng, onnx_int8
+) -> None:
+    a, b = rng.uniform(0, 100, (2, 50, 2))
+    raw = np.hypot(*(b - a).T) * rng.uniform(0.5, 1.5, 50)
+    out = at_least_straight(raw, a, b)
+    straight = np.hypot(*(b - a).T)
+    assert np.array_equal(out, np.maximum(raw, straight))
+    assert (out < raw).sum() == 0 and (out > raw).sum() == (raw < straight).sum() > 0
+    # through the real predictor: the network's own lengths (the region lengths, real
+    # paths: test_region_lengths_on_a_few_pairs_are_real_paths_close_to_the_exact_ones)
+    occ, pairs = _some_pairs(11)
+    pred = onnx_int8.using("regression").predict_pairs(occ, pairs)
+    assert np.all(pred.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)

@@ -29,7 +29,13 @@ def test_contract_on_simple(name) -> None:
 GENEROUS = {"all-pairs-rrt-star": 3000, "euclidean-rrt-star": 20000, "sff": 20000}
 
 
-@pytest.mark.parametrize("name", sorted(GENEROUS))
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.slow) if n == "euclidean-rrt-star" else n
+        for n in sorted(GENEROUS)
+    ],
+)
 def test_complex_with_a_generous_budget_is_a_tour(name) -> None:
     sc = load_scenario("complex")
     r = plan_tour(sc.map, sc.goals, name, seed=0, max_samples=GENEROUS[name])

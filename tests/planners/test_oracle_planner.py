@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from conftest import some_slow
 from independent import ShapelyChecker
 from sandreg.errors import GoalError, RegistryError
 from sandreg.geometry import path_length
@@ -43,7 +44,10 @@ def test_registry() -> None:
         get_planner("nope")
 
 
-@pytest.mark.parametrize("name", list_scenarios())
+@pytest.mark.parametrize(
+    "name",
+    some_slow(["simple", "complex", *sorted(set(list_scenarios()) - {"simple", "complex"})], 2),
+)
 def test_oracle_on_scenarios_is_optimal_and_free(name) -> None:
     sc = load_scenario(name)
     result = plan_tour(sc.map, sc.goals, "oracle", seed=3)

@@ -81,6 +81,7 @@ def test_rrt_star_rewires_and_rrt_stops_first() -> None:
     assert rrt.samples == rrt.first_solution_samples < 3000 and rrt.rewires == 0
 
 
+@pytest.mark.slow
 def test_rrt_star_cost_falls_with_budget() -> None:
     """Mean cost over 20 seeds falls 500 -> 2000 -> 8000 and ends within 5% of the optimum."""
     opt = shortest_path(SIMPLE.map.occupied, *QUERY)[0]

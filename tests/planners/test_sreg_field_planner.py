@@ -1,4 +1,4 @@
-"""The sreg-field planner (issue 13): sreg's tour and legs on pair predictions read off
+"""The sreg-field planner: sreg's tour and legs on pair predictions read off
 distance fields."""
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import some_slow
 from independent import ShapelyChecker
 from planners.test_oracle_planner import check_tour
 from sandreg.errors import OptionError
@@ -61,12 +62,15 @@ def test_complex_refined_is_near_optimal_and_raw_is_the_paper(planner) -> None:
     assert raw.cost > refined.cost
 
 
-def test_the_tour_is_solved_on_region_lengths_by_default(planner) -> None:
+@pytest.mark.parametrize(
+    "scenario", ["complex", pytest.param("complex-24", marks=pytest.mark.slow)]
+)
+def test_the_tour_is_solved_on_region_lengths_by_default(planner, scenario) -> None:
     """The weight matrix against the exact all-pairs lengths: the default (real paths kept to
-    the regions) against the regression head's, side by side on `complex-24`."""
+    the regions) against the regression head's, side by side."""
     from sandreg.geometry.oracle import shortest_paths
 
-    sc = load_scenario("complex-24")
+    sc = load_scenario(scenario)
     exact = shortest_paths(sc.map.occupied, sc.goals).lengths
     iu = np.triu_indices(len(sc.goals), 1)
     region = planner.plan(sc.map, sc.goals, rng=np.random.default_rng(0))
@@ -136,7 +140,7 @@ def test_region_repair_joins_a_region_that_misses_the_passage() -> None:
     assert r.timings["connect"] > 0
 
 
-@pytest.mark.parametrize("shape", [(96, 128), (400, 600), (1024, 1024)])
+@pytest.mark.parametrize("shape", some_slow([(96, 128), (400, 600), (1024, 1024)], 2))
 def test_maps_of_any_size(planner, shape) -> None:
     occ, goals = _rooms(*shape)
     r = planner.plan(occ, goals, rng=np.random.default_rng(2))

@@ -1,5 +1,6 @@
-"""Training the distance-field network (issue 13) with the same loop, checkpoints and resume
-as S&Reg."""
+"""Training the distance-field network with the same loop, checkpoints and resume
+as S&Reg.  Each test runs on 64 px maps (a tiny network of input size 64) by default, and on
+256 px maps, the network's input size, in the slow set."""
 
 from __future__ import annotations
 
@@ -20,17 +21,28 @@ from sandreg.train.loop import TrainConfig, TrainError, train
 TINY = {"encoder_channels": (4, 8, 8, 8, 8)}
 
 
+@pytest.fixture(
+    scope="module", params=[64, pytest.param(256, marks=pytest.mark.slow)], ids=["64px", "256px"]
+)
+def size(request) -> int:
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    root = tmp_path_factory.mktemp("fielddata")
-    generate_dataset(
-        root / "src", 24, seed=5, config=GeneratorConfig(families=("blocks",)), workers=1
-    )
+def data(tmp_path_factory, size):
+    root = tmp_path_factory.mktemp(f"fielddata{size}")
+    config = GeneratorConfig(families=("blocks",), size=size)
+    generate_dataset(root / "src", 24, seed=5, config=config, workers=1)
     derive_fields(root / "src", root / "fields", workers=1)
+    _SIZE[str(root / "src")] = _SIZE[str(root / "fields")] = size
     return str(root / "src"), str(root / "fields")
 
 
+_SIZE: dict[str, int] = {}  # each dataset folder's map size
+
+
 def _cfg(data: str, out, epochs: int) -> TrainConfig:
+    size = _SIZE[data]
     return TrainConfig(
         data=[data],
         out=str(out),
@@ -38,13 +50,13 @@ def _cfg(data: str, out, epochs: int) -> TrainConfig:
         batch_size=4,
         max_val=8,
         precision="fp32",
-        model_overrides=TINY,
+        model_overrides=TINY if size == 256 else {**TINY, "input_size": size},
         threads=1,
         model="field",
     )
 
 
-def test_field_tensors_hold_the_exact_field_of_the_start(data) -> None:
+def test_field_tensors_hold_the_exact_field_of_the_start(data, size) -> None:
     _, fields = data
     ds = Dataset.open(fields)
     idx = ds.split("train")[:3]
@@ -52,12 +64,12 @@ def test_field_tensors_hold_the_exact_field_of_the_start(data) -> None:
     for j, k in enumerate(idx):
         s = ds[int(k)]
         img, target, _, _ = items[j]
-        assert img.shape == (2, 256, 256) and target.shape == (1, 256, 256)
+        assert img.shape == (2, size, size) and target.shape == (1, size, size)
         assert torch.equal(img[0] == 0, torch.from_numpy(s.occupied))
-        want = s.distance_field / np.hypot(256, 256)
+        want = s.distance_field / np.hypot(size, size)
         np.testing.assert_allclose(target[0].numpy(), want, rtol=1e-6)
         cx, cy = s.start.astype(int)
-        assert img[1, cy, cx] == 1.0 and float(target[0, cy, cx]) < 2 / np.hypot(256, 256)
+        assert img[1, cy, cx] == 1.0 and float(target[0, cy, cx]) < 2 / np.hypot(size, size)
 
 
 def test_field_model_trains_resumes_and_loads(data, tmp_path) -> None:

@@ -4,7 +4,9 @@ After any kill, the folder is consistent once the next run has recovered it (met
 one row per epoch of last.pt, best.pt is the best of those epochs and present once an epoch
 was committed, no temporary file is left), and the resumed run ends with exactly the files of
 an uninterrupted run.  The kills happen in forked children (no new interpreter, no torch
-import), so each case takes about a second.
+import), so each case takes about a second.  The default run kills the first epoch on
+either side of the journal (lost, rolled forward) and damages a pending file; every step of
+the commit, with its resume, is in the slow set.
 """
 
 from __future__ import annotations
@@ -17,9 +19,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from traindata import train_data
 
-from sandreg.data.build import generate_dataset
-from sandreg.data.generate import GeneratorConfig
 from sandreg.models.checkpoint import read_checkpoint
 from sandreg.train.commit import JOURNAL, STEPS, recover
 from sandreg.train.loop import TrainConfig, train
@@ -39,16 +40,15 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> str:
-    root = tmp_path_factory.mktemp("killdata") / "ds"
-    generate_dataset(
-        root,
-        40,
-        seed=11,
-        config=GeneratorConfig(families=("blocks", "gaps"), size=64),
-        shard_size=20,
-        workers=1,
-    )
-    return str(root)
+    """40 samples of 64 px maps (seed 11, blocks and gaps), shared with test_loop."""
+    return train_data(tmp_path_factory, 64)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm_torch() -> None:
+    """What training imports on first use (torch._dynamo, by the optimizer: seconds), done
+    once here rather than again in every forked child."""
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])
 
 
 def _cfg(data: str, out: Path, epochs: int = EPOCHS) -> TrainConfig:
@@ -145,6 +145,7 @@ def _assert_same_run(a: Path, b: Path) -> None:
 COMMITTED_FROM = STEPS.index("journal")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("step", STEPS)
 def test_kill_at_each_commit_step_then_resume(step, data, reference, tmp_path) -> None:
     out = tmp_path / "run"
@@ -159,8 +160,16 @@ def test_kill_at_each_commit_step_then_resume(step, data, reference, tmp_path) -
     _assert_same_run(out, reference)
 
 
-@pytest.mark.parametrize("step", ["write-last.pt", "journal", "rename-best.pt", "done"])
-def test_kill_in_the_first_epoch(step, data, reference, tmp_path) -> None:
+@pytest.mark.parametrize(
+    "step",
+    [
+        "write-last.pt",  # before the journal: the epoch is lost
+        "journal",  # from the journal on: rolled forward
+        pytest.param("rename-best.pt", marks=pytest.mark.slow),
+        pytest.param("done", marks=pytest.mark.slow),
+    ],
+)
+def test_kill_in_the_first_epoch(step, data, tmp_path) -> None:
     """best.pt exists exactly when epoch 1 was committed."""
     out = tmp_path / "run"
     assert _run_killed(_cfg(data, out), f"{step}@1") == -signal.SIGKILL
@@ -170,6 +179,7 @@ def test_kill_in_the_first_epoch(step, data, reference, tmp_path) -> None:
     assert (out / "best.pt").is_file() == committed
 
 
+@pytest.mark.slow
 def test_kill_in_a_resumed_run(data, reference, tmp_path) -> None:
     """A resumed run killed inside its own commit recovers as well."""
     out = tmp_path / "run"

@@ -142,9 +142,9 @@ def make_map(name: str, seed: int = 0) -> Grid:
 
 def pick_goals(occ: Grid, m: int, seed: int) -> NDArray[np.float64]:
     """``m`` pixel centres in the largest free component."""
-    from sandreg._kernels import kernels
+    from sandreg import _native
 
-    label = kernels().free_components(np.ascontiguousarray(occ, dtype=np.bool_))
+    label = _native.free_components(np.ascontiguousarray(occ, dtype=np.bool_))
     counts = np.bincount(label[label >= 0])
     cells = np.argwhere(label == int(np.argmax(counts)))
     rng = np.random.default_rng(seed)

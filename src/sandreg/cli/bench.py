@@ -87,7 +87,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--workers", type=workers_int, default=None, help="processes (default: the CPUs)"
     )
     pp.set_defaults(_action=_paper)
-    from sandreg.bench.oracle import MAPS  # no numba: the map makers are plain NumPy
+    from sandreg.bench.oracle import MAPS  # the map makers are plain NumPy
 
     orc = sub.add_parser("oracle", help="the exact oracle on large cluttered maps, with peers")
     orc.add_argument(

@@ -14,7 +14,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--precision",
         choices=("int8", "fp32"),
         default="int8",
-        help="int8 (default, as shipped: quantised, ~1.6x faster) or fp32",
+        help="int8 (default, as shipped: quantised, faster on the CPU) or fp32",
     )
 
 

@@ -100,7 +100,7 @@ def disc_window(
     ``disc_mask(shape, centre, radius)[rows, cols] == disc``, False outside."""
     h, w = shape
     cx, cy, r = float(centre[0]), float(centre[1]), float(radius)
-    if not math.isfinite(cx + cy + r):  # (the whole grid, measured)
+    if not math.isfinite(cx + cy + r):  # (the whole grid tested)
         x, y = _pixel_centres(shape)
         return slice(0, h), slice(0, w), np.hypot(x - cx, y - cy) <= r
     r0, r1 = max(0, math.floor(cy - r - 1)), min(h, math.ceil(cy + r + 1))

@@ -1,18 +1,31 @@
-"""Numba kernel of :func:`sandreg.geometry.fields.geodesic_field`."""
+"""Kernel of :func:`sandreg.geometry.fields.geodesic_field`: a C function
+(``src/csrc/field.c``) called through :mod:`sandreg._native`, which releases the GIL."""
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import numpy as np
-from numba import njit
 
-from sandreg.geometry._segjit import segment_free_fixed
+from sandreg._native import I64, INT, PTR, contiguous, fn
+from sandreg.geometry._gridjit import as_grid, buf, check
 
-_S = 65536  # sandreg.geometry.segments.FIXED_SCALE
+_field = fn("sr_field_from_sources", INT, PTR, I64, I64, PTR, PTR, I64, PTR, PTR, PTR, I64, I64)
 
 
-@njit(cache=True, nogil=True)
+def _written(a: Any, dtype: Any, shape: tuple[int, int], name: str) -> np.ndarray:
+    """``a``, an array the kernel writes: a writeable C-contiguous ``dtype`` ``shape`` one."""
+    if not (
+        isinstance(a, np.ndarray)
+        and a.dtype == dtype
+        and a.shape == shape
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
+        raise TypeError(f"{name} must be a writeable C-contiguous {np.dtype(dtype)} {shape} array")
+    return a
+
+
 def field_from_sources(
     occ: np.ndarray,
     src_fx: np.ndarray,
@@ -34,45 +47,26 @@ def field_from_sources(
     found and the bound.  The scan stops at the first source whose ``src_d`` alone reaches
     the best value, so the result is the minimum over every source that sees x.  The
     sources that won at the pixel's already computed neighbours are tried first: usually
-    one of them wins here too, and then few others pass the test's bound.
+    one of them wins here too, and then few others pass the test's bound.  ``out`` (float64)
+    and ``winner`` (int64) are written in place.
     """
-    w = occ.shape[1]
-    n = src_fx.shape[0]
-    sx = src_fx[:, 0].astype(np.float64) / _S
-    sy = src_fx[:, 1].astype(np.float64) / _S
-    hints = np.empty(4, dtype=np.int64)
-    for r in range(r0, r1):
-        for c in range(w):
-            out[r, c] = np.inf
-            winner[r, c] = -1
-            if occ[r, c] or not math.isfinite(upper[r, c]):
-                continue
-            x, y = c + 0.5, r + 0.5
-            xf, yf = c * _S + _S // 2, r * _S + _S // 2
-            best = upper[r, c] * (1.0 + 1e-12) + 1e-9
-            found = np.inf
-            won = -1
-            hints[0] = winner[r, c - 1] if c > 0 else -1
-            hints[1] = winner[r - 1, c] if r > r0 else -1
-            hints[2] = winner[r - 1, c - 1] if r > r0 and c > 0 else -1
-            hints[3] = winner[r - 1, c + 1] if r > r0 and c + 1 < w else -1
-            for j in range(4):
-                h = hints[j]
-                if h < 0:
-                    continue
-                val = src_d[h] + math.hypot(x - sx[h], y - sy[h])
-                if val < best and segment_free_fixed(occ, src_fx[h, 0], src_fx[h, 1], xf, yf):
-                    best = val
-                    found = val
-                    won = h
-            for k in range(n):
-                d = src_d[k]
-                if d >= best:
-                    break
-                val = d + math.hypot(x - sx[k], y - sy[k])
-                if val < best and segment_free_fixed(occ, src_fx[k, 0], src_fx[k, 1], xf, yf):
-                    best = val
-                    found = val
-                    won = k
-            out[r, c] = found
-            winner[r, c] = won
+    g = as_grid(occ)
+    h, w = g.shape
+    fx = contiguous(src_fx, np.int64)
+    if fx.ndim != 2 or fx.shape[1] != 2:
+        raise ValueError(f"src_fx must be (N, 2), got {fx.shape}")
+    d = contiguous(src_d, np.float64)
+    if d.ndim != 1 or len(d) < len(fx):
+        raise ValueError(f"need a distance per source: {d.shape} for {len(fx)}")
+    up = contiguous(upper, np.float64)
+    if up.shape != (h, w):
+        raise ValueError(f"upper shape {up.shape} differs from the map's {(h, w)}")
+    out = _written(out, np.float64, (h, w), "out")
+    winner = _written(winner, np.int64, (h, w), "winner")
+    r0, r1 = int(r0), int(r1)
+    if r1 <= r0:
+        return
+    if not (0 <= r0 and r1 <= h):
+        raise IndexError(f"rows [{r0}, {r1}) outside the map's {h}")
+    status = _field(buf(g), h, w, buf(fx), buf(d), len(fx), buf(up), buf(out), buf(winner), r0, r1)
+    check(status, "field_from_sources")

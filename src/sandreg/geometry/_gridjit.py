@@ -1,20 +1,125 @@
-"""Numba kernels of :mod:`sandreg.geometry.regions`: the A* of :func:`region_path` over free
-pixel centres (8 neighbours, no corner cutting) with a cost factor for pixels outside a
-preferred mask; grid distances; and the bands' joining levels (:class:`BandLevels`)."""
+"""Kernels of :mod:`sandreg.geometry.regions`: the A* of :func:`region_path` over free pixel
+centres (8 neighbours, no corner cutting) with a cost factor for pixels outside a preferred
+mask; grid distances; and the bands' joining levels (:class:`BandLevels`).
+
+They are C functions (``src/csrc/grid.c``) called through :mod:`sandreg._native`, which
+releases the GIL for each call.  Arrays are made C-contiguous of the kernels' dtypes (a copy
+only when they are not); the arrays a kernel writes (``out``) must already be so.
+"""
 
 from __future__ import annotations
 
-import math
+import ctypes
+from typing import Any
 
 import numpy as np
-from numba import njit
+from numpy.typing import NDArray
 
-from sandreg.geometry._oraclejit import _heap_pop, _heap_push
+from sandreg._native import F64, I64, INT, PTR, contiguous, fn, take
 
-_SQRT2 = math.sqrt(2.0)
+MAX_BUCKETS = 1 << 20
+"""Scores of this many steps or more count as +inf in the bands' search: no real distance
+comes near (2^20 half pixels is 500,000 px), and each level costs a bucket's memory."""
+
+_SEEN = 1  # mark bits: seen (in a bucket or searched), searched, a through cell
+_SEARCHED = 2
+_THROUGH = 4
+
+_masked_astar = fn(
+    "sr_masked_astar", INT, PTR, PTR, I64, I64, F64, I64, I64, F64, PTR, PTR, PTR, PTR, I64,
+    PTR, PTR,
+)  # fmt: skip
+_chain_c = fn("sr_chain", INT, PTR, I64, I64, PTR, PTR)
+_grid_distances = fn("sr_grid_distances", INT, PTR, I64, I64, I64, PTR)
+_bucket_c = fn("sr_bucket", I64, F64, F64)
+_cell_bucket_c = fn("sr_cell_bucket", I64, PTR, PTR, I64, I64, PTR, I64, I64, F64)
+_band_level = fn(
+    "sr_band_level", INT, PTR, I64, I64, PTR, PTR, I64, I64, PTR, I64, PTR, I64, PTR, I64,
+    PTR, I64, F64, F64, PTR, PTR, I64, PTR,
+)  # fmt: skip
+_pair_band_levels = fn(
+    "sr_pair_band_levels", INT, PTR, I64, I64, PTR, I64, I64, I64, PTR, PTR, I64, PTR, PTR,
+    I64, PTR, PTR, PTR, I64, PTR, I64, F64, PTR, PTR, PTR, I64, I64, PTR, PTR, I64,
+)  # fmt: skip
+_draw_bands = fn("sr_draw_bands", INT, PTR, I64, I64, I64, PTR, PTR, PTR, PTR, I64, I64)
+
+_view = (ctypes.c_char * 0).from_buffer
 
 
-@njit(cache=True, nogil=True)
+def buf(a: Any) -> Any:
+    """A ctypes argument that passes the buffer of ``a`` (C-contiguous): a view of a
+    writeable one, several times cheaper than ``a.ctypes.data``, which read-only ones take."""
+    try:
+        return _view(a)
+    except (TypeError, ValueError, BufferError):
+        return a.ctypes.data
+
+
+def as_grid(a: Any) -> NDArray[np.bool_]:
+    """``a`` as a C-contiguous 2-D bool grid (:func:`sandreg._native.grid_arg`'s checks,
+    without its pointer, which :func:`buf` passes for less)."""
+    g = contiguous(a, np.bool_)
+    if g.ndim != 2:
+        raise ValueError(f"occupancy must be 2-D, got shape {g.shape}")
+    return g
+
+
+def check(status: int, what: str) -> None:
+    """Raise for a kernel's status: -1 out of memory, -2 an index out of range."""
+    if status == -1:
+        raise MemoryError(f"{what} ran out of memory")
+    if status == -2:
+        raise IndexError(f"{what}: an index is out of range")
+    if status != 0:
+        raise RuntimeError(f"{what} failed ({status})")
+
+
+def _written(a: Any, dtype: Any, name: str) -> NDArray[Any]:
+    """``a``, an array the kernel writes: it must be C-contiguous and writeable, of ``dtype``."""
+    if not (
+        isinstance(a, np.ndarray)
+        and a.dtype == dtype
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
+        raise TypeError(f"{name} must be a writeable C-contiguous {np.dtype(dtype)} array")
+    return a
+
+
+def _index(i: int, n: int, name: str) -> int:
+    i = int(i)
+    if not 0 <= i < n:
+        raise IndexError(f"{name} {i} out of range [0, {n})")
+    return i
+
+
+def _sized(a: Any, dtype: Any, size: int, name: str, scratch: bool = False) -> NDArray[Any]:
+    """``a`` as C-contiguous ``dtype`` of ``size`` items; a ``scratch`` one (the kernel
+    writes it, and leaves it as it found it) copied when it is read-only."""
+    a = contiguous(a, dtype)
+    if a.size != size:
+        raise ValueError(f"{name} must hold {size} items, got {a.size}")
+    return a.copy() if scratch and not a.flags.writeable else a
+
+
+def _work(work: Any, n: int) -> NDArray[np.int64]:
+    work = contiguous(work, np.int64)
+    if work.ndim != 2 or work.shape[0] != 3 or work.shape[1] < n:
+        raise ValueError(f"work must be (3, >= {n}) int64, got {work.shape}")
+    return work if work.flags.writeable else work.copy()
+
+
+def _field_covers(shape: tuple[int, ...], factor: int, h: int, w: int) -> None:
+    """A field of ``shape`` gives each cell of an ``(h, w)`` grid a value at ``factor``."""
+    rows, cols = shape
+    if factor < 1 or not (
+        rows * cols >= h * w
+        if factor == 1
+        else (-(-h // factor) <= rows and -(-w // factor) <= cols)
+    ):
+        raise ValueError(f"a field {shape} at factor {factor} does not cover the grid {(h, w)}")
+
+
 def masked_astar(
     free: np.ndarray,
     inside: np.ndarray,
@@ -38,94 +143,45 @@ def masked_astar(
     and which prunes every pixel that cannot reach the goal (inf).  With ``greed`` 1 either
     is admissible and consistent, so the path is a cheapest one; the exact distances make
     the search expand little more than the path when the region holds the free-space
-    shortest path.
+    shortest path.  The binary heap breaks ties the same way on every run.
 
     ``g`` (``H * W`` float64, all inf), ``closed`` (``H * W`` bool, all False) and ``parent``
     (``H * W`` int64, any values: read only where ``g`` was set) are scratch buffers, reused
     across calls on one map: the pixels a search touched are reset on return, so a call
     costs what it explores, not the map's size.
     """
-    h, w = free.shape
-    touched = np.empty(1024, dtype=np.int64)
-    keys = np.empty(1024, dtype=np.float64)
-    vals = np.empty(1024, dtype=np.int64)
-    gr, gc = goal // w, goal % w
-    use_field = heuristic.shape[0] > 0
-    g[start] = 0.0
-    touched[0] = start
-    n_touched = 1
-    keys, vals, size = _heap_push(keys, vals, 0, 0.0, start)
-    found = False
-    while size > 0:
-        _, u, size = _heap_pop(keys, vals, size)
-        if closed[u]:
-            continue
-        closed[u] = True
-        if u == goal:
-            found = True
-            break
-        ur, uc = u // w, u % w
-        fu = 1.0 if inside[ur, uc] else penalty
-        for dr in range(-1, 2):
-            for dc in range(-1, 2):
-                if dr == 0 and dc == 0:
-                    continue
-                vr, vc = ur + dr, uc + dc
-                if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
-                    continue
-                if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
-                    continue
-                v = vr * w + vc
-                if closed[v]:
-                    continue
-                fv = 1.0 if inside[vr, vc] else penalty
-                step = _SQRT2 if dr != 0 and dc != 0 else 1.0
-                ng = g[u] + step * 0.5 * (fu + fv)
-                if ng < g[v]:
-                    if use_field:
-                        hv = heuristic[v]
-                        if hv == np.inf:
-                            continue
-                    else:
-                        ddr, ddc = abs(vr - gr), abs(vc - gc)
-                        lo, hi = min(ddr, ddc), max(ddr, ddc)
-                        hv = (hi - lo) + _SQRT2 * lo
-                    if g[v] == np.inf:
-                        if n_touched == touched.shape[0]:
-                            t2 = np.empty(2 * n_touched, dtype=np.int64)
-                            t2[:n_touched] = touched[:n_touched]
-                            touched = t2
-                        touched[n_touched] = v
-                        n_touched += 1
-                    g[v] = ng
-                    parent[v] = u
-                    keys, vals, size = _heap_push(keys, vals, size, ng + greed * hv, v)
-    out = np.empty(0, dtype=np.int64)
-    if found:
-        out = _chain(parent, start, goal)
-    for k in range(n_touched):
-        g[touched[k]] = np.inf
-        closed[touched[k]] = False
-    return out
+    fr = as_grid(free)
+    h, w = fr.shape
+    inside = contiguous(inside, np.bool_)
+    if inside.shape != fr.shape:
+        raise ValueError(f"inside shape {inside.shape} differs from free's {fr.shape}")
+    n = h * w
+    start, goal = _index(start, n, "start"), _index(goal, n, "goal")
+    g = _sized(g, np.float64, n, "g", scratch=True)
+    closed = _sized(closed, np.bool_, n, "closed", scratch=True)
+    parent = _sized(parent, np.int64, n, "parent", scratch=True)
+    heuristic = contiguous(heuristic, np.float64)
+    if heuristic.size not in (0, n):
+        raise ValueError(f"heuristic must be empty or hold {n} values, got {heuristic.size}")
+    ptr, count = PTR(), I64()
+    status = _masked_astar(
+        buf(fr), buf(inside), h, w, float(penalty), start, goal, float(greed), buf(g),
+        buf(closed), buf(parent), buf(heuristic), heuristic.size, ctypes.byref(ptr),
+        ctypes.byref(count),
+    )  # fmt: skip
+    check(status, "masked_astar")
+    return take(ptr, count.value, np.int64, (count.value,))
 
 
-@njit(cache=True)
 def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
     """The pixels from ``start`` to ``goal`` along ``parent`` links."""
-    count = 1
-    node = goal
-    while node != start:
-        node = parent[node]
-        count += 1
-    out = np.empty(count, dtype=np.int64)
-    node = goal
-    for k in range(count - 1, -1, -1):
-        out[k] = node
-        node = parent[node]
-    return out
+    parent = contiguous(parent, np.int64)
+    ptr, count = PTR(), I64()
+    status = _chain_c(buf(parent), int(start), int(goal), ctypes.byref(ptr), ctypes.byref(count))
+    check(status, "_chain")
+    return take(ptr, count.value, np.int64, (count.value,))
 
 
-@njit(cache=True, nogil=True)
 def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     """Shortest distances from ``source`` over free pixel centres (8 neighbours, no corner
     cutting, a move costs its length): ``(H * W,)``, inf where unreachable.
@@ -133,80 +189,22 @@ def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     Dijkstra with buckets of width 1 (Dial's algorithm): every move costs at least the
     bucket width, so a pixel settled from bucket ``k`` only ever improves pixels of buckets
     ``k + 1`` and ``k + 2``, and the order within a bucket does not matter: the distances are
-    exact, without a heap's log factor.
-
-    The move rule is :func:`masked_astar`'s, written out in both loops: a shared numba
-    helper for it measured 2x slower here (4.2 -> 9.5 ms on a 256 px map).
+    exact, without a heap's log factor.  The move rule is :func:`masked_astar`'s.
     """
-    h, w = free.shape
-    dist = np.full(h * w, np.inf)
-    done = np.zeros(h * w, dtype=np.bool_)
-    cap = 1024
-    buckets = np.empty((3, cap), dtype=np.int64)
-    counts = np.zeros(3, dtype=np.int64)
-    dist[source] = 0.0
-    buckets[0, 0] = source
-    counts[0] = 1
-    pending = 1
-    k = 0
-    while pending > 0:
-        b = k % 3
-        i = 0
-        while i < counts[b]:  # (no move lands in the bucket being read: moves cost >= 1)
-            u = buckets[b, i]
-            i += 1
-            if done[u]:
-                continue
-            done[u] = True
-            ur, uc = u // w, u % w
-            for dr in range(-1, 2):
-                for dc in range(-1, 2):
-                    if dr == 0 and dc == 0:
-                        continue
-                    vr, vc = ur + dr, uc + dc
-                    if vr < 0 or vr >= h or vc < 0 or vc >= w or not free[vr, vc]:
-                        continue
-                    if dr != 0 and dc != 0 and not (free[ur + dr, uc] and free[ur, uc + dc]):
-                        continue
-                    v = vr * w + vc
-                    if done[v]:
-                        continue
-                    nd = dist[u] + (_SQRT2 if dr != 0 and dc != 0 else 1.0)
-                    if nd < dist[v]:
-                        dist[v] = nd
-                        t = int(nd) % 3
-                        if counts[t] == cap:
-                            grown = np.empty((3, 2 * cap), dtype=np.int64)
-                            grown[:, :cap] = buckets
-                            buckets = grown
-                            cap *= 2
-                        buckets[t, counts[t]] = v
-                        counts[t] += 1
-                        pending += 1
-        pending -= counts[b]
-        counts[b] = 0
-        k += 1
+    fr = as_grid(free)
+    h, w = fr.shape
+    source = _index(source, h * w, "source")
+    dist = np.empty(h * w, dtype=np.float64)
+    check(_grid_distances(buf(fr), h, w, source, buf(dist)), "grid_distances")
     return dist
 
 
-MAX_BUCKETS = 1 << 20
-"""Scores of this many steps or more count as +inf in the bands' search: no real distance
-comes near (2^20 half pixels is 500,000 px), and each level costs a bucket's memory."""
-
-
-@njit(cache=True, inline="always")
 def _bucket(x: float, step: float) -> int:
     """The bucket of a score: ceil(x / step), at least 0; -2 (never passed) for +inf, NaN
     and scores of ``MAX_BUCKETS`` steps or more, which no band holds."""
-    q = x / step
-    if not q < MAX_BUCKETS:
-        return -2
-    if not q > 0:
-        return 0
-    return int(np.ceil(q))
+    return int(_bucket_c(float(x), float(step)))
 
 
-@njit(cache=True, nogil=True)
 def pair_band_levels(
     free: np.ndarray,
     fields: np.ndarray,
@@ -232,31 +230,45 @@ def pair_band_levels(
     ``out[p]``: from goal ``a = ia[p]`` to goal ``b = ib[p]``, the score
     ``fields[a] + fields[b]``, the through cells ``thr[thr_ptr[g]:thr_ptr[g + 1]]`` of
     both, the sources ``src[src_ptr[a]:src_ptr[a + 1]]`` and the targets ``targets[b]``
-    (aiming at ``aims[b]``), the floor ``floors[p]``.  Inf for a goal with no source."""
-    for q in range(lo, hi):
-        p = which[q]
-        a, b = ia[p], ib[p]
-        if src_ptr[a] == src_ptr[a + 1] or src_ptr[b] == src_ptr[b + 1]:
-            out[p] = np.inf
-            continue
-        out[p] = band_level(
-            free,
-            fields[a],
-            fields[b],
-            factor,
-            thr[thr_ptr[a] : thr_ptr[a + 1]],
-            thr[thr_ptr[b] : thr_ptr[b + 1]],
-            src[src_ptr[a] : src_ptr[a + 1]],
-            targets[b],
-            aims[b],
-            step,
-            floors[p],
-            mark,
-            work,
-        )
+    (aiming at ``aims[b]``), the floor ``floors[p]``.  Inf for a goal with no source.
+
+    ``fields`` ``(G, R, C)`` float32 (each value covering ``factor`` x ``factor`` cells of
+    ``free``), ``targets`` ``(G, H, W)`` bool, ``out`` float64 (written in place); the
+    scratch ``mark`` and ``work`` as :func:`band_level`'s."""
+    fr = as_grid(free)
+    h, w = fr.shape
+    n = h * w
+    factor, lo, hi = int(factor), int(lo), int(hi)
+    fields = contiguous(fields, np.float32)
+    if fields.ndim != 3:
+        raise ValueError(f"fields must be (G, R, C), got {fields.shape}")
+    _field_covers(fields.shape[1:], factor, h, w)
+    targets = contiguous(targets, np.bool_)
+    if targets.ndim != 3 or targets.shape[1:] != (h, w):
+        raise ValueError(f"targets must be (G, {h}, {w}), got {targets.shape}")
+    ia, ib = contiguous(ia, np.int64), contiguous(ib, np.int64)
+    thr_ptr, thr = contiguous(thr_ptr, np.int64), contiguous(thr, np.int64)
+    src_ptr, src = contiguous(src_ptr, np.int64), contiguous(src, np.int64)
+    aims, floors = contiguous(aims, np.int64), contiguous(floors, np.float64)
+    out = _written(out, np.float64, "out")
+    which = contiguous(which, np.int64)
+    mark = _sized(mark, np.int8, n, "mark", scratch=True)
+    work = _work(work, n)
+    if hi <= lo:
+        return
+    if not (0 <= lo and hi <= len(which)):
+        raise IndexError(f"[{lo}, {hi}) is not a range of which ({len(which)})")
+    n_pairs = min(len(ia), len(ib), len(floors), len(out))
+    n_goals = min(len(fields), len(targets), len(aims), len(thr_ptr) - 1, len(src_ptr) - 1)
+    status = _pair_band_levels(
+        buf(fr), h, w, buf(fields), fields.shape[1], fields.shape[2], factor, buf(ia), buf(ib),
+        n_pairs, buf(thr_ptr), buf(thr), thr.size, buf(targets), buf(src_ptr), buf(src),
+        src.size, buf(aims), n_goals, float(step), buf(floors), buf(out), buf(which), lo, hi,
+        buf(mark), buf(work), work.shape[1],
+    )  # fmt: skip
+    check(status, "pair_band_levels")
 
 
-@njit(cache=True, nogil=True)
 def draw_bands(
     fields: np.ndarray,
     ia: np.ndarray,
@@ -267,21 +279,28 @@ def draw_bands(
     hi: int,
 ) -> None:
     """``out[p] = 255`` where ``fields[ia[p]] + fields[ib[p]]`` (float32) is at most
-    ``levels[p]``, else 0, for ``lo <= p < hi``."""
-    rows, cols = fields.shape[1], fields.shape[2]
-    for p in range(lo, hi):
-        fa, fb, level = fields[ia[p]], fields[ib[p]], levels[p]
-        for r in range(rows):
-            for c in range(cols):
-                out[p, r, c] = 255 if np.float32(fa[r, c] + fb[r, c]) <= level else 0
+    ``levels[p]``, else 0, for ``lo <= p < hi``; ``out`` ``(K, R, C)`` uint8, written in
+    place."""
+    fields = contiguous(fields, np.float32)
+    if fields.ndim != 3:
+        raise ValueError(f"fields must be (G, R, C), got {fields.shape}")
+    out = _written(out, np.uint8, "out")
+    if out.ndim != 3 or out.shape[1:] != fields.shape[1:]:
+        raise ValueError(f"out must be (K, {fields.shape[1]}, {fields.shape[2]}), got {out.shape}")
+    lo, hi = int(lo), int(hi)
+    if hi <= lo:
+        return
+    ia, ib = contiguous(ia, np.int64), contiguous(ib, np.int64)
+    levels = contiguous(levels, np.float64)
+    if not (0 <= lo and hi <= min(len(ia), len(ib), len(levels), len(out))):
+        raise IndexError(f"[{lo}, {hi}) is not a range of the pairs")
+    status = _draw_bands(
+        buf(fields), fields.shape[0], fields.shape[1], fields.shape[2], buf(ia), buf(ib),
+        buf(levels), buf(out), lo, hi,
+    )  # fmt: skip
+    check(status, "draw_bands")
 
 
-_SEEN = 1  # mark bits: seen (in a bucket or searched), searched, a through cell
-_SEARCHED = 2
-_THROUGH = 4
-
-
-@njit(cache=True, nogil=True)
 def band_level(
     free: np.ndarray,
     fa: np.ndarray,
@@ -314,122 +333,29 @@ def band_level(
     found instead of after every lower level was ruled out.  Scratch: ``mark``
     ``(H * W,)`` int8, all 0 on entry and on return; ``work`` ``(3, H * W)`` int64.
     """
-    h, w = free.shape
-    # flat views: a cell's index is its offset in each
-    free_, tg = free.reshape(-1), targets.reshape(-1)
-    fa_, fb_ = fa.reshape(-1), fb.reshape(-1)
-    fw = fa.shape[1]
-    heads = np.full(1024, -1, dtype=np.int64)  # bucket k: cells of level k, linked by nxt
-    nxt = work[0]
-    stack = work[1]
-    touched = work[2]
-    for i in range(len(through_a)):
-        mark[through_a[i]] = _THROUGH
-    for i in range(len(through_b)):
-        mark[through_b[i]] = _THROUGH
-    gr, gc = aim // w, aim % w
-    cap = -1  # the buckets up to cap are one level: those of k * step <= floor
-    if floor >= 0:
-        q = floor / step
-        cap = MAX_BUCKETS if not q < MAX_BUCKETS else int(np.floor(q))
-        if cap < MAX_BUCKETS and (cap + 1) * step <= floor:  # (q rounded down past k)
-            cap += 1
-    # the sources: the lowest open the search, the others wait in their buckets
-    none = 1 << 62
-    level = none
-    for i in range(len(sources)):
-        ku = _cell_bucket(fa_, fb_, factor, fw, mark, sources[i], w, step)
-        if ku != -2:
-            level = min(level, ku)
-    top = 0
-    n_touched = 0
-    found = False
-    if level != none:
-        level = max(level, cap)
-        for i in range(len(sources)):
-            u = sources[i]
-            if mark[u] & _SEEN:
-                continue
-            ku = _cell_bucket(fa_, fb_, factor, fw, mark, u, w, step)
-            if ku == -2:
-                continue
-            touched[n_touched] = u
-            n_touched += 1
-            if ku <= level:
-                mark[u] |= _SEEN | _SEARCHED
-                stack[top] = u
-                top += 1
-                found = found or tg[u]
-            else:
-                mark[u] |= _SEEN
-                heads = _into_bucket(heads, nxt, u, ku)
-    while level != none and not found:
-        while top > 0 and not found:
-            top -= 1
-            u = stack[top]
-            ur, uc = u // w, u % w
-            # the step towards the aim pushed last, so tried first
-            dr, dc = gr - ur, gc - uc
-            sr, sc = (1 if dr >= 0 else -1), (1 if dc >= 0 else -1)
-            rows_first = abs(dr) >= abs(dc)
-            for k in range(4):
-                if rows_first:
-                    vr = ur + (-sr if k == 1 else sr if k == 3 else 0)
-                    vc = uc + (-sc if k == 0 else sc if k == 2 else 0)
-                else:
-                    vr = ur + (-sr if k == 0 else sr if k == 2 else 0)
-                    vc = uc + (-sc if k == 1 else sc if k == 3 else 0)
-                if vr < 0 or vr >= h or vc < 0 or vc >= w:
-                    continue
-                v = vr * w + vc
-                mv = mark[v]
-                if mv & _SEARCHED or not free_[v]:
-                    continue
-                kv = _cell_bucket(fa_, fb_, factor, fw, mark, v, w, step)
-                if kv == -2:
-                    continue
-                if not mv & _SEEN:
-                    touched[n_touched] = v
-                    n_touched += 1
-                if kv <= level:
-                    mark[v] = mv | _SEEN | _SEARCHED
-                    stack[top] = v
-                    top += 1
-                    if tg[v]:
-                        found = True
-                        break
-                elif not mv & _SEEN:
-                    mark[v] = mv | _SEEN
-                    heads = _into_bucket(heads, nxt, v, kv)
-        if found:
-            break
-        level += 1
-        while level < heads.shape[0] and heads[level] < 0:
-            level += 1
-        if level >= heads.shape[0]:
-            break
-        v = heads[level]
-        heads[level] = -1
-        while v >= 0:
-            if not mark[v] & _SEARCHED:
-                mark[v] |= _SEARCHED
-                stack[top] = v
-                top += 1
-                found = found or tg[v]
-            v = nxt[v]
-    out = np.inf
-    if found:
-        out = -np.inf if level <= cap else level * step
-    for k in range(n_touched):
-        mark[touched[k]] = 0
-    for i in range(len(through_a)):
-        mark[through_a[i]] = 0
-    for i in range(len(through_b)):
-        mark[through_b[i]] = 0
-    return out
+    fr = as_grid(free)
+    h, w = fr.shape
+    n = h * w
+    factor = int(factor)
+    fa, fb = contiguous(fa, np.float32), contiguous(fb, np.float32)
+    if fa.ndim != 2 or fb.shape != fa.shape:
+        raise ValueError(f"need two (R, C) fields of one shape, got {fa.shape}, {fb.shape}")
+    _field_covers(fa.shape, factor, h, w)
+    ta, tb = contiguous(through_a, np.int64), contiguous(through_b, np.int64)
+    sources = contiguous(sources, np.int64)
+    targets = _sized(targets, np.bool_, n, "targets")
+    mark = _sized(mark, np.int8, n, "mark", scratch=True)
+    work = _work(work, n)
+    res = F64()
+    status = _band_level(
+        buf(fr), h, w, buf(fa), buf(fb), fa.shape[1], factor, buf(ta), ta.size, buf(tb),
+        tb.size, buf(sources), sources.size, buf(targets), int(aim), float(step), float(floor),
+        buf(mark), buf(work), work.shape[1], ctypes.byref(res),
+    )  # fmt: skip
+    check(status, "band_level")
+    return float(res.value)
 
 
-@njit(cache=True, nogil=True, inline="always")
 def _cell_bucket(
     fa: np.ndarray,
     fb: np.ndarray,
@@ -440,17 +366,19 @@ def _cell_bucket(
     w: int,
     step: float,
 ) -> int:
-    """Cell ``v``'s bucket (flat arrays; ``w`` the grid's width, ``fw`` the fields'): -1
-    for a through cell (``mark``), else its score's (:func:`_bucket`)."""
-    if mark[v] & _THROUGH:
-        return -1
-    i = v
-    if factor != 1:
-        i = (v // w // factor) * fw + (v % w) // factor
-    return _bucket(np.float32(fa[i] + fb[i]), step)
+    """Cell ``v``'s bucket (flat float32 fields; ``w`` the grid's width, ``fw`` the
+    fields'): -1 for a through cell (``mark``), else its score's (:func:`_bucket`)."""
+    fa, fb = contiguous(fa, np.float32).reshape(-1), contiguous(fb, np.float32).reshape(-1)
+    mark = contiguous(mark, np.int8).reshape(-1)
+    factor, fw, w = int(factor), int(fw), int(w)
+    v = _index(v, mark.size, "v")
+    if factor < 1 or w < 1:
+        raise ValueError(f"need factor >= 1 and w >= 1, got {factor}, {w}")
+    _index(v if factor == 1 else (v // w // factor) * fw + (v % w) // factor,
+           min(fa.size, fb.size), "the field index")  # fmt: skip
+    return int(_cell_bucket_c(buf(fa), buf(fb), factor, fw, buf(mark), v, w, float(step)))
 
 
-@njit(cache=True, nogil=True)
 def _into_bucket(heads: np.ndarray, nxt: np.ndarray, v: int, k: int) -> np.ndarray:
     """Link cell ``v`` into bucket ``k`` (growing ``heads`` when needed); the heads."""
     if k >= heads.shape[0]:

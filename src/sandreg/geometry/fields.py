@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sandreg import _native
 from sandreg.errors import SandregError
 from sandreg.geometry.oracle import VisibilityGraph, _csr, in_chunks
 from sandreg.geometry.segments import FIXED_SCALE, point_free, to_fixed
@@ -58,15 +59,14 @@ def geodesic_field(
     if vg.occupied.shape != occ.shape or not np.array_equal(vg.occupied, occ):
         raise ValueError("graph was built for another map")
     v = vg.n_corners
-    k = vg._k
     edges = vg.edges()
-    seen = k.query_edges(occ, vg.corners, vg.quadrant, g_fx, np.arange(v, dtype=np.int64))
+    seen = _native.query_edges(occ, vg.corners, vg.quadrant, g_fx, np.arange(v, dtype=np.int64))
     src = np.concatenate([edges[:, 0], np.full(len(seen), v, dtype=np.int64)])
     dst = np.concatenate([edges[:, 1], seen])
     nodes = np.vstack([vg.corners.astype(np.float64), g[None, :]])
     weights = np.hypot(*(nodes[dst] - nodes[src]).T)
     indptr, indices, w = _csr(v + 1, src, dst, weights)
-    dist, _ = k.dijkstra(indptr, indices, w, v, np.arange(v, dtype=np.int64))
+    dist, _ = _native.dijkstra(indptr, indices, w, v, np.arange(v, dtype=np.int64))
     reached = np.flatnonzero(np.isfinite(dist[:v]))
     order = reached[np.argsort(dist[reached], kind="stable")]
     src_fx = np.vstack([g_fx[None, :], vg.corners[order] * FIXED_SCALE]).astype(np.int64)

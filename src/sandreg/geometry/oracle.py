@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg._kernels import Kernels, kernels
+from sandreg import _native
 from sandreg.errors import SandregError
 from sandreg.geometry.segments import FIXED_SCALE, to_fixed
 
@@ -194,17 +194,13 @@ class VisibilityGraph:
     def n_corners(self) -> int:
         return len(self.corners)
 
-    @property
-    def _k(self) -> Kernels:
-        return kernels()
-
     def _workers(self) -> int:
         return _threads()
 
     def _tables(self) -> tuple[np.ndarray, ...]:
         tables = self._cache.get("tables")
         if tables is None:
-            tables = self._k.build_tables(self.occupied, self.corners)
+            tables = _native.build_tables(self.occupied, self.corners)
             self._cache["tables"] = tables
         return tables  # type: ignore[return-value]
 
@@ -236,7 +232,7 @@ class VisibilityGraph:
             else np.empty(0, dtype=np.int64)
         )
 
-        sweep = self._k.corner_edges_sweep
+        sweep = _native.corner_edges_sweep
 
         def run(c: int) -> NDArray[np.int64]:
             a, b = bounds[c], bounds[c + 1]
@@ -331,7 +327,7 @@ class VisibilityGraph:
         """The free-space component of a fixed-point point (-1 when it touches no free pixel)."""
         label = self._cache.get("components")
         if label is None:
-            label = self._k.free_components(self.occupied)
+            label = _native.free_components(self.occupied)
             self._cache["components"] = label
         assert isinstance(label, np.ndarray)
         h, w = self.occupied.shape
@@ -345,7 +341,8 @@ class VisibilityGraph:
         return -1
 
     def _whole_graph_pays(self) -> bool:
-        """Whole graph when it is built, small, or estimated (on a sample) to take < 1 s."""
+        """Whole graph when it is built, small, or estimated (on a sample) to take less than
+        :data:`GRAPH_SECONDS`."""
         if "edges" in self._cache or self.n_corners <= max(FULL_GRAPH_CORNERS, 0):
             return True
         if "graph_seconds" not in self._cache:
@@ -355,7 +352,7 @@ class VisibilityGraph:
             tables = self._tables()
             no_clip = (np.zeros((0, 5)), np.zeros(n + 1, dtype=np.int64), np.zeros(0, np.int64))
             args = (self.occupied, tables, self.corners, self.quadrant)
-            sweep = self._k.corner_edges_sweep
+            sweep = _native.corner_edges_sweep
             sweep(*args, sample[:1], no_clip[0], no_clip[1][:2], no_clip[2])
             t0 = time.perf_counter()
             sweep(*args, sample, *no_clip)
@@ -380,7 +377,7 @@ class VisibilityGraph:
         nodes = self.corners.astype(np.float64)
 
         comp = [self.component(p) for p in pts_fx]
-        astar = self._k.astar
+        astar = _native.astar
         estimate = float(self._cache.get("graph_seconds", 0.0))  # type: ignore[arg-type]
         budget = max(ASTAR_SECONDS, 1.5 * estimate)
         give_up = time.perf_counter() + budget
@@ -471,13 +468,13 @@ class VisibilityGraph:
         src = [corner_edges[:, 0]]
         dst = [corner_edges[:, 1]]
         for a in range(m):
-            seen = self._k.query_edges(
+            seen = _native.query_edges(
                 self.occupied, self.corners, self.quadrant, pts_fx[a], candidates[a]
             )
             src.append(np.full(len(seen), v + a, dtype=np.int64))
             dst.append(seen)
         for a, b in pairs:
-            if self._k.segment_free_fixed(
+            if _native.segment_free_fixed(
                 self.occupied, *(int(c) for c in (*pts_fx[a], *pts_fx[b]))
             ):
                 src.append(np.array([v + a], dtype=np.int64))
@@ -490,7 +487,7 @@ class VisibilityGraph:
         for a, b in pairs:
             by_source.setdefault(a, []).append(b)
 
-        dijkstra = self._k.dijkstra
+        dijkstra = _native.dijkstra
 
         def run(a: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
             targets = np.array(by_source[a], dtype=np.int64) + v

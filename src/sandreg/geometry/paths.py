@@ -3,9 +3,9 @@
 :func:`shorten_path` turns a feasible but wandering path (an RRT's first solution) into a
 short one that stays collision-free by the exact checker: a greedy *farthest visible*
 shortcut, then rounds of densify-and-shortcut that slide the bends onto the obstacle corners
-the path wraps around (local tightening), all in one numba kernel.  It never leaves the
-path's homotopy class, so the result is close to the shortest path *of that class*; a path
-that went around the wrong side of an obstacle stays there.
+the path wraps around (local tightening), all in one C kernel (``src/csrc/paths.c``).  It
+never leaves the path's homotopy class, so the result is close to the shortest path *of that
+class*; a path that went around the wrong side of an obstacle stays there.
 
 :func:`grid_path` is a complete fallback: Dijkstra over the centres of free pixels with 8
 neighbours (a diagonal move only where both pixels beside it are free), joined to the exact
@@ -14,14 +14,14 @@ end points.  Any two points of one free component are connected.
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg.geometry._segjit import segment_free_fixed
+from sandreg._native import F64, I64, INT, PTR, contiguous, fn, grid_arg, take
 from sandreg.geometry.segments import FIXED_SCALE
 
 
@@ -34,7 +34,27 @@ SHORTCUT_WINDOW = 256
 """How many later points of the polyline a point tries to see in one shortcut pass."""
 
 
-@njit(cache=True)
+_c_farthest_visible = fn("sr_paths_farthest_visible", I64, PTR, I64, I64, PTR, I64, I64, PTR)
+_c_length = fn("sr_paths_length", F64, PTR, I64)
+_c_fixed = fn("sr_paths_fixed", None, PTR, I64, PTR)
+_c_seg_free = fn("sr_paths_seg_free", INT, PTR, I64, I64, F64, F64, F64, F64)
+_c_cut = fn("sr_paths_cut", I64, PTR, I64, I64, PTR, I64, I64, PTR)
+_c_densify_snapped = fn("sr_paths_densify_snapped", I64, PTR, I64, F64, PTR)
+_c_snap_bends = fn("sr_paths_snap_bends", I64, PTR, I64, I64, PTR, I64, I64, PTR)
+_c_shorten = fn("sr_paths_shorten", I64, PTR, I64, I64, PTR, I64, F64, F64, I64, I64, PTR)
+
+
+def _points(pts: ArrayLike) -> NDArray[np.float64]:
+    return contiguous(pts, np.float64).reshape(-1, 2)
+
+
+def _polyline(n: int, out: ctypes.c_void_p) -> NDArray[np.float64]:
+    """The ``(n, 2)`` polyline a kernel malloc'd at ``out`` (``n < 0``: it ran out of memory)."""
+    if n < 0:
+        raise MemoryError("out of memory in a path kernel")
+    return take(out, 2 * n, np.float64, (n, 2))
+
+
 def _farthest_visible(occ: np.ndarray, fx: np.ndarray) -> np.ndarray:
     """Indices of a greedy shortcut of the fixed-point polyline ``fx`` (``(N, 2)`` int64).
 
@@ -43,23 +63,11 @@ def _farthest_visible(occ: np.ndarray, fx: np.ndarray) -> np.ndarray:
     linear in its length instead of quadratic, and the later rounds go on straightening).
     Returns an empty array when some point sees no later point (the input was not free).
     """
-    n = fx.shape[0]
-    keep = np.empty(n, dtype=np.int64)
-    keep[0] = 0
-    k = 1
-    i = 0
-    while i < n - 1:
-        nxt = -1
-        for j in range(min(n - 1, i + SHORTCUT_WINDOW), i, -1):
-            if segment_free_fixed(occ, fx[i, 0], fx[i, 1], fx[j, 0], fx[j, 1]):
-                nxt = j
-                break
-        if nxt < 0:
-            return np.empty(0, dtype=np.int64)
-        keep[k] = nxt
-        k += 1
-        i = nxt
-    return keep[:k]
+    _g, gp, h, w = grid_arg(occ)
+    fx = contiguous(fx, np.int64).reshape(-1, 2)
+    keep = np.empty(len(fx), dtype=np.int64)
+    k = _c_farthest_visible(gp, h, w, fx.ctypes.data, len(fx), SHORTCUT_WINDOW, keep.ctypes.data)
+    return keep[:k].copy()
 
 
 def densify(path: ArrayLike, spacing: float) -> NDArray[np.float64]:
@@ -107,136 +115,72 @@ def shorten_path(
     return _shorten(occ, pts, float(spacing), float(min_spacing), int(rounds))
 
 
-@njit(cache=True)
 def _length(pts: np.ndarray) -> float:
-    total = 0.0
-    for i in range(pts.shape[0] - 1):
-        total += math.hypot(pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1])
-    return total
+    """The length of the polyline ``pts`` (``(N, 2)``)."""
+    p = _points(pts)
+    return float(_c_length(p.ctypes.data, len(p)))
 
 
-@njit(cache=True)
 def _fixed(pts: np.ndarray) -> np.ndarray:
-    return np.rint(pts * FIXED_SCALE).astype(np.int64)
+    """``pts`` in fixed point: ``rint(pts * FIXED_SCALE)`` as int64, of the same shape."""
+    a = contiguous(pts, np.float64)
+    out = np.empty(a.shape, dtype=np.int64)
+    _c_fixed(a.ctypes.data, a.size, out.ctypes.data)
+    return out
 
 
-@njit(cache=True)
 def _cut(occ: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """The greedy farthest-visible shortcut of ``pts``; empty when some point sees nothing
     later (the polyline was not free)."""
-    idx = _farthest_visible(occ, _fixed(pts))
-    out = np.empty((idx.shape[0], 2))
-    for k in range(idx.shape[0]):
-        out[k] = pts[idx[k]]
-    return out
+    _g, gp, h, w = grid_arg(occ)
+    p, out = _points(pts), PTR()
+    n = _c_cut(gp, h, w, p.ctypes.data, len(p), SHORTCUT_WINDOW, ctypes.byref(out))
+    return _polyline(n, out)
 
 
-@njit(cache=True)
 def _densify_snapped(pts: np.ndarray, spacing: float) -> np.ndarray:
     """:func:`densify`, then the inserted points rounded to the fixed-point grid."""
-    n_out = 1
-    for i in range(pts.shape[0] - 1):
-        d = math.hypot(pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1])
-        n_out += max(1, math.ceil(d / spacing))
-    out = np.empty((n_out, 2))
-    out[0] = pts[0]
-    k = 1
-    for i in range(pts.shape[0] - 1):
-        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
-        n = max(1, math.ceil(math.hypot(bx - ax, by - ay) / spacing))
-        for j in range(1, n):
-            t = j / n
-            out[k, 0], out[k, 1] = ax + t * (bx - ax), ay + t * (by - ay)
-            k += 1
-        out[k, 0], out[k, 1] = bx, by
-        k += 1
-    for i in range(1, n_out - 1):  # every point but the two ends
-        out[i, 0] = np.rint(out[i, 0] * FIXED_SCALE) / FIXED_SCALE
-        out[i, 1] = np.rint(out[i, 1] * FIXED_SCALE) / FIXED_SCALE
-    return out
+    p, out = _points(pts), PTR()
+    n = _c_densify_snapped(p.ctypes.data, len(p), float(spacing), ctypes.byref(out))
+    return _polyline(n, out)
 
 
-@njit(cache=True)
 def _seg_free(occ: np.ndarray, ax: float, ay: float, bx: float, by: float) -> bool:
-    return segment_free_fixed(
-        occ,
-        np.int64(np.rint(ax * FIXED_SCALE)),
-        np.int64(np.rint(ay * FIXED_SCALE)),
-        np.int64(np.rint(bx * FIXED_SCALE)),
-        np.int64(np.rint(by * FIXED_SCALE)),
-    )
+    """The exact segment test between two float points rounded to the fixed-point grid."""
+    _g, gp, h, w = grid_arg(occ)
+    return bool(_c_seg_free(gp, h, w, float(ax), float(ay), float(bx), float(by)))
 
 
-@njit(cache=True)
 def _snap_bends(occ: np.ndarray, path: np.ndarray) -> np.ndarray:
     """Move each bend onto a nearby grid point (obstacle corners are grid points) where that
     is shorter and stays free, then drop bends that became unnecessary."""
-    pts = path.copy()
-    cand = np.empty((16, 2))
-    gain = np.empty(16)
-    for _ in range(2):
-        moved = False
-        for i in range(1, pts.shape[0] - 1):
-            ux, uy = pts[i - 1, 0], pts[i - 1, 1]
-            vx, vy = pts[i, 0], pts[i, 1]
-            wx, wy = pts[i + 1, 0], pts[i + 1, 1]
-            here = math.hypot(vx - ux, vy - uy) + math.hypot(wx - vx, wy - vy)
-            m = 0
-            for dx in range(-1, 3):
-                for dy in range(-1, 3):
-                    cx, cy = math.floor(vx) + dx, math.floor(vy) + dy
-                    if math.hypot(cx - vx, cy - vy) <= 1.5:
-                        cand[m, 0], cand[m, 1] = cx, cy
-                        gain[m] = here - (
-                            math.hypot(cx - ux, cy - uy) + math.hypot(wx - cx, wy - cy)
-                        )
-                        m += 1
-            order = np.argsort(-gain[:m], kind="mergesort")
-            for k in order:
-                if gain[k] <= 1e-9:
-                    break
-                cx, cy = cand[k, 0], cand[k, 1]
-                if _seg_free(occ, ux, uy, cx, cy) and _seg_free(occ, cx, cy, wx, wy):
-                    pts[i, 0], pts[i, 1] = cx, cy
-                    moved = True
-                    break
-        if not moved:
-            break
-        cut = _cut(occ, pts)
-        if cut.shape[0] > 0:
-            pts = cut
-    return pts
+    _g, gp, h, w = grid_arg(occ)
+    p, out = _points(path), PTR()
+    n = _c_snap_bends(gp, h, w, p.ctypes.data, len(p), SHORTCUT_WINDOW, ctypes.byref(out))
+    return _polyline(n, out)
 
 
-@njit(cache=True, nogil=True)
 def _shorten(
     occ: np.ndarray, pts: np.ndarray, spacing: float, min_spacing: float, rounds: int
 ) -> np.ndarray:
-    best = pts
-    cut = _cut(occ, pts)
-    if cut.shape[0] > 0 and _length(cut) <= _length(best):
-        best = cut
-    best_len = _length(best)
-    stalled = 0
-    step = spacing
-    for k in range(rounds):
-        # alternate directions: a bend left past a corner by the forward pass is pulled
-        # back onto the corner by the backward pass (a one-way greedy stalls there)
-        src = best if k % 2 == 0 else best[::-1].copy()
-        cut = _cut(occ, _densify_snapped(src, step))
-        if cut.shape[0] > 0 and k % 2 == 1:
-            cut = cut[::-1].copy()
-        if cut.shape[0] == 0 or _length(cut) >= best_len - 1e-9:
-            stalled += 1
-            if stalled == 2:  # neither direction improves: look closer, or stop
-                if step <= min_spacing:
-                    break
-                step, stalled = max(min_spacing, step / 2), 0
-            continue
-        stalled = 0
-        best = cut
-        best_len = _length(best)
-    return _snap_bends(occ, best)
+    """The kernel of :func:`shorten_path`: a farthest-visible shortcut, then up to ``rounds``
+    rounds of densify (``spacing``, halved down to ``min_spacing`` when neither direction
+    improves) and shortcut, alternately forwards and backwards, then :func:`_snap_bends`."""
+    _g, gp, h, w = grid_arg(occ)
+    p, out = _points(pts), PTR()
+    n = _c_shorten(
+        gp,
+        h,
+        w,
+        p.ctypes.data,
+        len(p),
+        float(spacing),
+        float(min_spacing),
+        int(rounds),
+        SHORTCUT_WINDOW,
+        ctypes.byref(out),
+    )
+    return _polyline(n, out)
 
 
 def grid_path(

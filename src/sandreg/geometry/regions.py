@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg._kernels import kernels
+from sandreg import _native
 from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, disc_window
 from sandreg.geometry.oracle import in_chunks
 
@@ -47,7 +47,7 @@ def region_joins(
         region | disc_mask(occupied.shape, start, radius) | disc_mask(occupied.shape, goal, radius)
     )
     mask &= ~occupied
-    labels = kernels().free_components(np.ascontiguousarray(~mask))
+    labels = _native.free_components(np.ascontiguousarray(~mask))
     a, b = _cell(mask, start, radius), _cell(mask, goal, radius)
     if a is None or b is None:
         return False
@@ -324,7 +324,7 @@ class _End:
             mask = self.disc.copy()
             r, c = self.cell // self.width - r0, self.cell % self.width - c0
             mask[r, c] = True
-            labels = kernels().free_components(np.ascontiguousarray(~mask))
+            labels = _native.free_components(np.ascontiguousarray(~mask))
             self.near = labels == labels[r, c]
         self._on: dict[int, _Cells] = {}
 
@@ -392,21 +392,6 @@ def band_masks(
     return out
 
 
-def load_band_kernels() -> None:
-    """Load (or, on a first run, compile) the numba kernels of :class:`BandLevels` and
-    :func:`band_masks` on a tiny map, both passes: so a predictor can pay that once when
-    it is built, not inside its first prediction."""
-    occ = np.zeros((8, 8), dtype=bool)
-    occ[:, 3] = True
-    occ[5, 3] = False  # a one-pixel door: the whole blocks do not join, the pixels do
-    fields = np.ones((2, 4, 4), dtype=np.float32)
-    pair = np.zeros(1, np.intp), np.ones(1, np.intp)
-    levels = BandLevels(occ, radius=0.5).pair_levels(
-        fields, np.array([[1.5, 1.5], [6.5, 1.5]]), *pair, floors=np.zeros(1)
-    )
-    band_masks(fields, *pair, levels)
-
-
 def _flat_lists(lists: list[NDArray[np.int64]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """``(ptr, flat)``: list ``g`` is ``flat[ptr[g]:ptr[g + 1]]``."""
     ptr = np.zeros(len(lists) + 1, dtype=np.int64)
@@ -436,8 +421,8 @@ def _whole_blocks(mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
 
 
 REGION_PENALTY = 4.0
-"""Cost factor of a step outside the region in :func:`region_path` (chosen in
-docs/MODEL.md: 3, 8 and 30 gave the same lengths to 0.1% on 420 test pairs)."""
+"""Cost factor of a step outside the region in :func:`region_path` (chosen against 3, 8
+and 30 in docs/experiments/2026-12-14-region-lengths-ablation.md)."""
 
 
 class RegionPaths:

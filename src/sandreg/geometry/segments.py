@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg._kernels import kernels
+from sandreg import _native
 
 FIXED_SCALE = 65536
 """Fixed-point units per pixel used by the exact checks."""
@@ -29,13 +29,10 @@ FIXED_SCALE = 65536
 _S = FIXED_SCALE
 
 
-def __getattr__(name: str) -> object:
-    """The numba kernels (``segment_free_fixed`` ...), imported when first asked for."""
-    if name.endswith("_fixed") and name != "to_fixed" and name != "from_fixed":
-        from sandreg.geometry import _segjit
-
-        return getattr(_segjit, name)
-    raise AttributeError(name)
+point_free_fixed = _native.point_free_fixed
+points_free_fixed = _native.points_free_fixed
+segment_free_fixed = _native.segment_free_fixed
+segments_free_fixed = _native.segments_free_fixed
 
 
 def to_fixed(points: ArrayLike) -> NDArray[np.int64]:
@@ -61,21 +58,19 @@ def _as_grid(occupied: NDArray[np.bool_]) -> NDArray[np.bool_]:
 def point_free(occupied: NDArray[np.bool_], point: ArrayLike) -> bool:
     """Exact test of one ``(x, y)`` pixel point."""
     x, y = to_fixed(point)
-    return bool(kernels().point_free_fixed(_as_grid(occupied), int(x), int(y)))
+    return bool(_native.point_free_fixed(_as_grid(occupied), int(x), int(y)))
 
 
 def points_free(occupied: NDArray[np.bool_], points: ArrayLike) -> NDArray[np.bool_]:
     """Exact test of ``(N, 2)`` pixel points; returns ``(N,)`` bool."""
     p = to_fixed(np.atleast_2d(np.asarray(points, dtype=np.float64)))
-    return np.asarray(kernels().points_free_fixed(_as_grid(occupied), p))
+    return np.asarray(_native.points_free_fixed(_as_grid(occupied), p))
 
 
 def segment_free(occupied: NDArray[np.bool_], start: ArrayLike, end: ArrayLike) -> bool:
     """Exact test of the segment from ``start`` to ``end`` (``(x, y)`` pixel points)."""
     (x0, y0), (x1, y1) = to_fixed(start), to_fixed(end)
-    return bool(
-        kernels().segment_free_fixed(_as_grid(occupied), int(x0), int(y0), int(x1), int(y1))
-    )
+    return bool(_native.segment_free_fixed(_as_grid(occupied), int(x0), int(y0), int(x1), int(y1)))
 
 
 def segments_free(
@@ -95,7 +90,7 @@ def segments_free(
     q = to_fixed(np.asarray(ends, dtype=np.float64).reshape(-1, 2))
     if p.shape != q.shape:
         raise ValueError(f"starts and ends differ in shape: {p.shape} vs {q.shape}")
-    return np.asarray(kernels().segments_free_fixed(_as_grid(occupied), p, q))
+    return np.asarray(_native.segments_free_fixed(_as_grid(occupied), p, q))
 
 
 def path_free(occupied: NDArray[np.bool_], path: ArrayLike) -> bool:

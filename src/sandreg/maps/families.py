@@ -14,7 +14,7 @@ every two free points are mutually reachable.
 | ``narrow`` | 2-4 thick walls (10-24 px) with 1-2 narrow passages (4-8 px) each |
 | ``maze`` | a perfect maze on a grid of 5-8 cells a side, walls 4-8 px, 0-6 extra openings |
 
-Families like the maps people plan on (issue 10). The default mix of ``sandreg data
+Families like the maps people plan on. The default mix of ``sandreg data
 generate`` and ``GeneratorConfig`` is all fourteen; ``PAPER_FAMILIES`` names the seven
 above, on which the first shipped weights were trained:
 
@@ -226,7 +226,7 @@ def maze(rng: np.random.Generator, size: int = 256) -> NDArray[np.bool_]:
     return occ
 
 
-# --- families like the maps people plan on (issue 10) -----------------------------------------
+# --- families like the maps people plan on ----------------------------------------------------
 
 PAPER_FAMILIES = ("blocks", "gaps", "gaps_and_blocks", "bugtrap", "multi_bugtrap", "narrow", "maze")
 """The seven original families (the first shipped weights' training mix)."""

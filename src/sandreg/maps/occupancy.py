@@ -158,10 +158,10 @@ class OccupancyMap:
         Two free pixels that touch only diagonally are not connected: the segment rules
         forbid passing through such a pinch point.
         """
-        from sandreg._kernels import kernels
+        from sandreg import _native
 
         grid = np.ascontiguousarray(self.occupied, dtype=np.bool_)
-        return (kernels().free_components(grid) + 1).astype(np.int32)
+        return (_native.free_components(grid) + 1).astype(np.int32)
 
     def component_of(self, point: ArrayLike) -> int:
         """Label of the free component holding ``point`` (0 when it is in no free pixel).

@@ -15,8 +15,9 @@ Precisions:
 * ``int8`` (shipped): static QDQ quantisation (per-channel int8 weights, uint8
   activations, percentile calibration on 256 inputs drawn from the map families the model
   was trained on (:func:`calibration_families`), seed 0), leaving the first convolution,
-  the segmentation convolution and the fully connected layers in float.  About 1.6x faster
-  than float32 on the CPU; the accuracy is measured in docs/MODEL.md.
+  the segmentation convolution and the fully connected layers in float.  Faster than
+  float32 on the CPU; its speed and accuracy are measured in
+  docs/experiments/2026-12-14-onnx-export-and-int8-calibration.md.
 * ``fp32``: float32 throughout (batch norm folded into the convolutions by the exporter;
   lengths agree with PyTorch's to about 1e-4 relative).
 """
@@ -127,8 +128,8 @@ def calibration_families(doc: dict[str, Any]) -> tuple[str, ...]:
     draws, else the paper's seven, which checkpoints from before the record were trained on.
 
     Calibrating on families the model never saw costs accuracy: the shipped weights
-    calibrated on all fourteen families have a median length error of 1.72% on 300 CEMP
-    TEST/SEEN cases, against 1.14% calibrated on their own seven (docs/MODEL.md).
+    calibrated on all fourteen families have larger length errors than calibrated on
+    their own seven (docs/experiments/2026-12-14-onnx-export-and-int8-calibration.md).
     """
     from sandreg.maps.families import PAPER_FAMILIES, list_families
 

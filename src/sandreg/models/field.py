@@ -1,4 +1,4 @@
-"""A learned geodesic distance field (issue 13): one network pass per goal instead of one per
+"""A learned geodesic distance field: one network pass per goal instead of one per
 goal pair.
 
 :class:`FieldNet` looks at the map with one goal drawn on it and predicts the shortest-path

@@ -1,4 +1,4 @@
-"""Pair predictions from learned distance fields (issue 13): one network pass per goal.
+"""Pair predictions from learned distance fields: one network pass per goal.
 
 A field network (:class:`sandreg.models.field.FieldNet`) gives, for goal ``i``, the
 predicted shortest-path distance ``f_i(x)`` to every pixel ``x``.  For a pair ``(i, j)``:
@@ -15,9 +15,8 @@ predicted shortest-path distance ``f_i(x)`` to every pixel ``x``.  For a pair ``
   (:class:`sandreg.geometry.regions.BandLevels`): every band then joins its goals whenever
   the map does.  (Such fields are off along the shortest path, so its band gets the slack
   again above the route they favour: ``t + band_px`` alone left the shortest path outside
-  more often; on the validation splits, p90 length error 0.69 -> 0.64% on gen16k, 0.99 ->
-  0.93% on newfam12k, 0.35 -> 0.34% on CEMP TRAIN, for bands 4-6 points of the free
-  pixels wider: docs/MODEL.md.)
+  more often, for lower length errors at the cost of somewhat wider bands:
+  docs/experiments/2026-12-14-field-band-slack.md.)
 
 Then, as for the S&Reg network (:mod:`sandreg.models.pairs`), a pair's length is by default
 that of a real path kept to its region, measured by exact geometry.  M goals cost M network
@@ -38,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_window
-from sandreg.geometry.regions import BandLevels, band_masks, load_band_kernels
+from sandreg.geometry.regions import BandLevels, band_masks
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.models.pairs import check_lengths, finish_prediction, pairs_array
@@ -89,7 +88,6 @@ class FieldPairPredictor:
         self.band_rel, self.band_px = float(band_rel), float(band_px)
         self.lengths = "regression" if lengths == "field" else check_lengths(lengths)
         self.join = bool(join)
-        load_band_kernels()
 
     def forward_fields(self, x: NDArray[np.uint8]) -> NDArray[np.float32]:
         raise NotImplementedError

@@ -17,8 +17,8 @@ PATH_LOG_FLOOR = 0.02
 """Added to the path recall term inside its logarithm: ``log(L_path + 0.02)``.
 
 Without it the term's gradient grows as ``1 / L_path`` while the region covers ever more of
-the path; in a 15-epoch run (docs/MODEL.md) it then took over from epoch 13 (path term 0.003,
-BCE 0.16 -> 0.45: the region painted far wider than its label). With the floor the term stops
+the path; late in a long run it then takes over, painting the region far wider than its label
+(docs/experiments/2026-12-14-retraining-on-new-families.md). With the floor the term stops
 pulling once the path is about 98% covered."""
 
 

@@ -13,9 +13,10 @@ output but the length of a real path that keeps to the pair's predicted region
 (:func:`region_lengths`): the network decides *which way* round the obstacles the path goes,
 exact geometry measures it.  Measured on the map's own grid (maps up to
 :data:`FULL_RESOLUTION_PIXELS`), the length is a real path's, so never below the exact one;
-when the region holds the shortest path it is usually equal to it (p90 0.5-0.9% above on our
-test splits, docs/MODEL.md), but in a wide region the grid search can pass a small obstacle
-on its other side, which the shortening cannot undo (seen: 2-3%).  ``lengths="regression"``
+when the region holds the shortest path it is usually equal to it or just above, but in a
+wide region the grid search can pass a small obstacle on its other side, which the
+shortening cannot undo (docs/MODEL.md, Lengths from the regions;
+docs/experiments/2026-12-14-region-lengths-ablation.md).  ``lengths="regression"``
 gives the paper's regression head.
 """
 
@@ -41,8 +42,7 @@ def at_least_straight(
 
     No path between two points is shorter than the segment between them, so a predicted
     length below it is wrong by construction, and the segment's length is closer to the
-    truth. Measured on 700 new-family pairs: the network predicted less than the straight
-    line in 14% of them, and raising those cut the median relative error from 9.4% to 7.3%.
+    truth, so raising such lengths lowers the error (docs/MODEL.md, Evaluation).
     """
     straight = np.hypot(*(np.asarray(b, np.float64) - np.asarray(a, np.float64)).T)
     return np.maximum(np.asarray(lengths, dtype=np.float64), straight)

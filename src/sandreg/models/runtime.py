@@ -2,12 +2,12 @@
 
 * ``openvino``: OpenVINO on the CPU with the shipped ``sreg-compact-fp32.onnx`` (the float
   graph, batch norm folded), computing in bfloat16 where the CPU has it (AMX or AVX-512
-  BF16), else in float32.  On this project's machines it is 2.3x faster than ONNX Runtime
-  on the int8 file (docs/MODEL.md, Inference).  ``import openvino`` takes about 0.15 s.
+  BF16), else in float32.  Computing in bfloat16 it is faster than ONNX Runtime on the int8
+  file, and ``import openvino`` is quick (docs/MODEL.md, Inference on the CPU).
 * ``onnx``: ONNX Runtime on the CPU with the shipped int8 ``sreg-compact.onnx``.  Both
   ``.onnx`` files are written from the shipped PyTorch weights by ``sandreg export-onnx``.
-  ``import onnxruntime`` takes about 0.1 s where ``import torch`` takes about 1.2 s, which
-  is most of a short planning run.
+  ``import onnxruntime`` is quick where ``import torch`` is most of a short planning run
+  (docs/MODEL.md, Inference on the CPU).
 * ``torch``: PyTorch (:class:`~sandreg.models.inference.Predictor`), for CUDA devices, for
   ``.pt`` checkpoints of your own, or where neither of the others is installed.
 * ``auto`` (default): on the CPU with the shipped weights or an ``.onnx`` file,
@@ -100,7 +100,7 @@ class OnnxPredictor(NetworkPairPredictor):
         path: an ``.onnx`` file written by ``sandreg export-onnx`` (default: the shipped one).
         batch_size: pairs per forward pass.
         threads: intra-op threads (default: the cores this process may use).
-        spin: let idle worker threads spin (faster on an idle machine, 2x slower when
+        spin: let idle worker threads spin (faster on an idle machine, much slower when
             another process holds a core; default off).
         lengths: ``region`` (default) or ``regression``
             (:class:`~sandreg.models.pairs.NetworkPairPredictor`).
@@ -125,8 +125,9 @@ class OnnxPredictor(NetworkPairPredictor):
         opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
         # Idle worker threads spin by default; when another process holds a core they spin
-        # against it and inference slows 2x (measured: 4.6 -> 9.6 ms a pair, 2 threads). Not
-        # spinning costs 8% on an idle machine (5.0 ms) and keeps it at 6.3 ms under load.
+        # against it and inference slows sharply. Not spinning costs a little on an idle
+        # machine and keeps inference far quicker under load
+        # (docs/experiments/2026-12-14-cpu-inference-threads.md).
         opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         try:
             self.session = ort.InferenceSession(
@@ -249,6 +250,20 @@ class _OpenVinoGraph:
         precision: str,
         warm_batch: int = 0,
     ) -> None:
+        from sandreg._native import keep_signal_stack
+
+        with keep_signal_stack():
+            self._build(path, runtime, outputs, threads, precision, warm_batch)
+
+    def _build(
+        self,
+        path: str | os.PathLike[str] | None,
+        runtime: str,
+        outputs: tuple[str, ...],
+        threads: int | None,
+        precision: str,
+        warm_batch: int,
+    ) -> None:
         ov = require("openvino", "the openvino runtime")
         from openvino.preprocess import PrePostProcessor
 
@@ -305,8 +320,8 @@ class _OpenVinoGraph:
             ) from None
         requests = [(n, c.create_infer_request()) for n, c in zip(counts, compiled)]
         if warm_batch > 0:
-            # a compiled copy's first batch takes about 4x a later one (measured: 8-9 ms a
-            # goal against 2.1 for the field network, batches of 8); pay it while loading
+            # a compiled copy's first batch takes several times a later one
+            # (docs/experiments/2026-12-14-cpu-inference-threads.md); pay it while loading
             zeros = np.zeros((warm_batch, channels, size, size), np.uint8)
             for _, request in requests:
                 request.infer({"image": zeros}, share_inputs=True)
@@ -319,7 +334,8 @@ class _OpenVinoGraph:
     def infer(self, x: NDArray[np.uint8]) -> dict[str, NDArray[Any]]:
         """The graph's outputs (by name) for the uint8 batch ``x``.  Only full batches (of
         ``warm_batch``, when given) teach the thread policy: OpenVINO's first run of a new
-        batch shape takes 25-35 ms more (measured), which would mislead it."""
+        batch shape takes longer than later ones
+        (docs/experiments/2026-12-14-cpu-inference-threads.md), which would mislead it."""
         n = len(x)
         full = n >= self.warm_batch
         out = self.policy.infer({"image": np.ascontiguousarray(x)}, n, learn=full)
@@ -332,9 +348,9 @@ class ThreadPolicy:
 
     Each copy is tried once, then the one with the lowest recent time per item (an
     exponential average) runs, and every ``probe_every``-th batch runs another, so that a
-    change of load is seen.  Why: on this 2-core machine OpenVINO on 2 threads takes 3.1 ms a
-    pair idle but 5.2 ms while another process holds a core, where 1 thread takes 4.1 ms
-    (docs/MODEL.md, Inference); no fixed count is best in both cases.
+    change of load is seen.  Why: on a small CPU OpenVINO on all its cores is faster than on
+    one thread while idle, but slower while another process holds a core (docs/MODEL.md,
+    Inference on the CPU); no fixed count is best in both cases.
     """
 
     def __init__(self, requests: list[tuple[int, Any]], probe_every: int = 16) -> None:

@@ -12,7 +12,7 @@ from sandreg.planners.base import (
 )
 
 # Each planner's module is imported when it is first asked for: S&Reg needs a network
-# runtime, the sampling planners numba, and `sandreg plan --planner oracle` neither.
+# runtime, which `sandreg plan --planner oracle` does not.
 PLANNERS.add_lazy("oracle", "sandreg.planners.oracle:OraclePlanner")
 PLANNERS.add_lazy("all-pairs-rrt-star", "sandreg.planners.baselines:AllPairsRRTStar")
 PLANNERS.add_lazy("euclidean-rrt-star", "sandreg.planners.baselines:EuclideanRRTStar")

@@ -7,7 +7,7 @@ choose-parent and rewiring inside the shrinking radius
 ``min(gamma * sqrt(log n / n), step_size)``, ``gamma = 2 * sqrt(1.5) * sqrt(free area / pi)``
 (the RRT* bound for d = 2, times 1.0).
 
-The tree grows in compiled code (numba): nearest and near neighbours by a linear scan over
+The tree grows in C (``src/csrc/rrt.c``): nearest and near neighbours by a linear scan over
 the node arrays, every edge checked with the exact fixed-point segment test, nodes snapped to
 the fixed-point grid so that the returned path passes :func:`sandreg.geometry.path_free`.
 RRT* differs from RRT only in its choose-parent and rewire steps (``_choose_parent``,
@@ -16,17 +16,17 @@ RRT* differs from RRT only in its choose-parent and rewire steps (``_choose_pare
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from sandreg._native import F64, I64, INT, PTR, contiguous, fn, grid_arg
 from sandreg.errors import GoalError
-from sandreg.geometry._segjit import segment_free_fixed
 from sandreg.geometry.segments import FIXED_SCALE, path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.sampling import GoalBiasedSampler, Sampler, UniformSampler
@@ -93,39 +93,77 @@ class PlanResult:
     fell_back: bool = False
 
 
-@njit(cache=True)
+_c_fx = fn("sr_rrt_fx", I64, F64, I64)
+_c_free = fn("sr_rrt_free", INT, PTR, I64, I64, F64, F64, F64, F64, I64)
+_c_link = fn("sr_rrt_link", None, PTR, PTR, PTR, I64, I64)
+_c_unlink = fn("sr_rrt_unlink", None, PTR, PTR, PTR, I64)
+_c_choose_parent = fn(
+    "sr_rrt_choose_parent", I64, PTR, I64, I64, PTR, PTR, PTR, I64, F64, F64, I64, PTR, I64
+)
+_c_rewire = fn(
+    "sr_rrt_rewire", I64, PTR, I64, I64, PTR, PTR, PTR, PTR, PTR, PTR, I64, I64, PTR, I64
+)
+_c_grow = fn(
+    "sr_rrt_grow",
+    I64,
+    *(PTR, I64, I64),  # occ, h, w
+    *(PTR, I64, I64),  # samples, i0, i1
+    *(PTR, PTR, PTR, PTR, PTR, PTR, PTR),  # nodes, parent, cost, first_child, next_sib, near, stack
+    *(PTR, PTR),  # meta_i, meta_f
+    *(F64, F64, F64, F64, INT, I64),  # gx, gy, step, gamma, star, scale
+)
+
+
+def _buf(a: np.ndarray, dtype: type, ndim: int = 1, cols: int = 2) -> int:
+    """The buffer of ``a``, which a kernel writes in place: it must already be a writeable
+    C-contiguous array of ``dtype`` with ``ndim`` dimensions (a copy would lose the writes),
+    ``cols`` columns when it has two."""
+    if (
+        not isinstance(a, np.ndarray)
+        or a.dtype != dtype
+        or a.ndim != ndim
+        or not a.flags.c_contiguous
+        or not a.flags.writeable
+    ):
+        raise TypeError(
+            f"expected a writeable C-contiguous {np.dtype(dtype)} array of {ndim} dimension(s)"
+        )
+    if ndim == 2 and a.shape[1] != cols:
+        raise TypeError(f"expected an (N, {cols}) array, got shape {a.shape}")
+    return int(a.ctypes.data)
+
+
 def _fx(v: float, scale: int) -> int:
-    return int(round(v * scale))  # noqa: RUF046  (numba: keep the int)
+    """``v`` in fixed point of ``scale``: ``round(v * scale)`` (half to even)."""
+    return int(_c_fx(float(v), int(scale)))
 
 
-@njit(cache=True)
 def _free(occ: np.ndarray, ax: float, ay: float, bx: float, by: float, scale: int) -> bool:
-    return segment_free_fixed(occ, _fx(ax, scale), _fx(ay, scale), _fx(bx, scale), _fx(by, scale))
+    """The exact segment test between two points rounded to the fixed-point grid of ``scale``."""
+    _g, gp, h, w = grid_arg(occ)
+    return bool(_c_free(gp, h, w, float(ax), float(ay), float(bx), float(by), int(scale)))
 
 
-@njit(cache=True)
 def _link(
     parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int, par: int
 ) -> None:
-    parent[child] = par
-    next_sib[child] = first_child[par]
-    first_child[par] = child
+    """Make ``par`` the parent of ``child`` (its new first child)."""
+    _c_link(
+        _buf(parent, np.int64),
+        _buf(first_child, np.int64),
+        _buf(next_sib, np.int64),
+        int(child),
+        int(par),
+    )
 
 
-@njit(cache=True)
 def _unlink(parent: np.ndarray, first_child: np.ndarray, next_sib: np.ndarray, child: int) -> None:
-    par = parent[child]
-    if first_child[par] == child:
-        first_child[par] = next_sib[child]
-    else:
-        k = first_child[par]
-        while next_sib[k] != child:
-            k = next_sib[k]
-        next_sib[k] = next_sib[child]
-    next_sib[child] = -1
+    """Take ``child`` out of its parent's list of children (``parent[child]`` is kept)."""
+    _c_unlink(
+        _buf(parent, np.int64), _buf(first_child, np.int64), _buf(next_sib, np.int64), int(child)
+    )
 
 
-@njit(cache=True)
 def _choose_parent(
     occ: np.ndarray,
     nodes: np.ndarray,
@@ -139,17 +177,29 @@ def _choose_parent(
     scale: int,
 ) -> tuple[int, float]:
     """RRT*: the cheapest collision-free parent among the near nodes."""
-    for k in range(n_near):
-        j = near[k]
-        if j == par:
-            continue
-        c = cost[j] + math.hypot(nodes[j, 0] - nx, nodes[j, 1] - ny)
-        if c < pc - 1e-12 and _free(occ, nodes[j, 0], nodes[j, 1], nx, ny, scale):
-            par, pc = j, c
-    return par, pc
+    _g, gp, h, w = grid_arg(occ)
+    nodes, cost = contiguous(nodes, np.float64).reshape(-1, 2), contiguous(cost, np.float64)
+    near = contiguous(near, np.int64)
+    if not 0 <= n_near <= len(near):
+        raise ValueError(f"n_near must be in [0, {len(near)}], got {n_near}")
+    pc_io = F64(float(pc))
+    par = _c_choose_parent(
+        gp,
+        h,
+        w,
+        nodes.ctypes.data,
+        cost.ctypes.data,
+        near.ctypes.data,
+        int(n_near),
+        float(nx),
+        float(ny),
+        int(par),
+        ctypes.byref(pc_io),
+        int(scale),
+    )
+    return int(par), float(pc_io.value)
 
 
-@njit(cache=True)
 def _rewire(
     occ: np.ndarray,
     nodes: np.ndarray,
@@ -164,34 +214,29 @@ def _rewire(
     scale: int,
 ) -> int:
     """RRT*: route near nodes through ``new`` where that is cheaper; returns rewires done."""
-    done = 0
-    nx, ny = nodes[new, 0], nodes[new, 1]
-    for k in range(n_near):
-        j = near[k]
-        if j == parent[new]:
-            continue
-        c = cost[new] + math.hypot(nodes[j, 0] - nx, nodes[j, 1] - ny)
-        if c < cost[j] - 1e-12 and _free(occ, nx, ny, nodes[j, 0], nodes[j, 1], scale):
-            _unlink(parent, first_child, next_sib, j)
-            _link(parent, first_child, next_sib, j, new)
-            delta = c - cost[j]
-            top = 0
-            stack[0] = j
-            top = 1
-            while top > 0:  # the whole subtree of j gets cheaper by delta
-                top -= 1
-                u = stack[top]
-                cost[u] += delta
-                ch = first_child[u]
-                while ch >= 0:
-                    stack[top] = ch
-                    top += 1
-                    ch = next_sib[ch]
-            done += 1
-    return done
+    _g, gp, h, w = grid_arg(occ)
+    nodes, near = contiguous(nodes, np.float64).reshape(-1, 2), contiguous(near, np.int64)
+    if not 0 <= n_near <= len(near):
+        raise ValueError(f"n_near must be in [0, {len(near)}], got {n_near}")
+    return int(
+        _c_rewire(
+            gp,
+            h,
+            w,
+            nodes.ctypes.data,
+            _buf(parent, np.int64),
+            _buf(cost, np.float64),
+            _buf(first_child, np.int64),
+            _buf(next_sib, np.int64),
+            near.ctypes.data,
+            int(n_near),
+            int(new),
+            _buf(stack, np.int64),
+            int(scale),
+        )
+    )
 
 
-@njit(cache=True)
 def _grow(
     occ: np.ndarray,
     samples: np.ndarray,
@@ -214,61 +259,65 @@ def _grow(
     scale: int,
 ) -> int:
     """Consume samples[i0:i1]; returns the index of the next unused sample."""
-    for it in range(i0, i1):
-        if meta_i[_DONE]:
-            return it
-        sx, sy = samples[it, 0], samples[it, 1]
-        n = meta_i[_N]
-        best, bd = 0, np.inf
-        for j in range(n):
-            d = (nodes[j, 0] - sx) ** 2 + (nodes[j, 1] - sy) ** 2
-            if d < bd:
-                best, bd = j, d
-        d = math.sqrt(bd)
-        if d == 0.0:
-            continue
-        qx, qy = nodes[best, 0], nodes[best, 1]
-        if d > step:
-            sx = qx + (sx - qx) * step / d
-            sy = qy + (sy - qy) * step / d
-        nx = round(sx * scale) / scale  # on the fixed-point grid: exact checks agree
-        ny = round(sy * scale) / scale
-        if not _free(occ, qx, qy, nx, ny, scale):
-            continue
-        par, pc = best, cost[best] + math.hypot(nx - qx, ny - qy)
-        n_near = 0
-        if star:
-            r = min(gamma * math.sqrt(math.log(n + 1) / (n + 1)), step)
-            r2 = r * r
-            for j in range(n):
-                if (nodes[j, 0] - nx) ** 2 + (nodes[j, 1] - ny) ** 2 <= r2:
-                    near[n_near] = j
-                    n_near += 1
-            par, pc = _choose_parent(occ, nodes, cost, near, n_near, nx, ny, par, pc, scale)
-        nodes[n, 0], nodes[n, 1] = nx, ny
-        cost[n] = pc
-        first_child[n] = -1
-        _link(parent, first_child, next_sib, n, par)
-        meta_i[_N] = n + 1
-        if star:
-            meta_i[_REWIRES] += _rewire(
-                occ, nodes, parent, cost, first_child, next_sib, near, n_near, n, stack, scale
-            )
-        dg = math.hypot(nx - gx, ny - gy)
-        if dg <= step:
-            gp = meta_i[_GOAL_PARENT]
-            current = np.inf
-            if gp >= 0:
-                current = cost[gp] + math.hypot(nodes[gp, 0] - gx, nodes[gp, 1] - gy)
-            if pc + dg < current - 1e-12 and _free(occ, nx, ny, gx, gy, scale):
-                meta_i[_GOAL_PARENT] = n
-                if meta_i[_FIRST_IT] < 0:
-                    meta_i[_FIRST_IT] = it + 1
-                    meta_f[0] = pc + dg
-                if not star:
-                    meta_i[_DONE] = 1
-                    return it + 1
-    return i1
+    grow = _Grower(
+        occ,
+        samples,
+        (nodes, parent, cost, first_child, next_sib, near, stack, meta_i, meta_f),
+        (gx, gy, step, gamma, star, scale),
+    )
+    return grow(i0, i1)
+
+
+class _Grower:
+    """:func:`_grow` for one tree: ``grow(i0, i1)`` consumes ``samples[i0:i1]``.  The arrays
+    are checked and their buffers taken once, for the many calls of one query.
+
+    Args:
+        tree: ``(nodes, parent, cost, first_child, next_sib, near, stack, meta_i, meta_f)``.
+        params: ``(gx, gy, step, gamma, star, scale)``.
+    """
+
+    def __init__(
+        self,
+        occ: np.ndarray,
+        samples: np.ndarray,
+        tree: tuple[np.ndarray, ...],
+        params: tuple[float, float, float, float, bool, int],
+    ) -> None:
+        grid, gp, h, w = grid_arg(occ)
+        samples = contiguous(samples, np.float64).reshape(-1, 2)
+        nodes, parent, cost, first_child, next_sib, near, stack, meta_i, meta_f = tree
+        if len(meta_i) < 5 or len(meta_f) < 1:
+            raise ValueError("meta_i needs 5 slots and meta_f 1")
+        gx, gy, step, gamma, star, scale = params
+        self._head = (gp, h, w, samples.ctypes.data)
+        self._tail = (
+            _buf(nodes, np.float64, 2),
+            _buf(parent, np.int64),
+            _buf(cost, np.float64),
+            *(_buf(a, np.int64) for a in (first_child, next_sib, near, stack, meta_i)),
+            _buf(meta_f, np.float64),
+            float(gx),
+            float(gy),
+            float(step),
+            float(gamma),
+            bool(star),
+            int(scale),
+        )
+        self._keep = (grid, samples, tree)  # the buffers live as long as this does
+        self._meta_i = meta_i
+        self._n_samples = len(samples)
+        self._cap = min(len(a) for a in tree[:7])
+
+    def __call__(self, i0: int, i1: int) -> int:
+        # the C loop indexes unchecked: every sample may add a node
+        if not (
+            0 <= i0
+            and i1 <= self._n_samples
+            and int(self._meta_i[_N]) + max(0, i1 - i0) <= self._cap
+        ):
+            raise ValueError("samples[i0:i1] is out of range, or the tree arrays are too small")
+        return int(_c_grow(*self._head, int(i0), int(i1), *self._tail))
 
 
 def _as_point(p: ArrayLike, what: str) -> NDArray[np.float64]:
@@ -386,28 +435,11 @@ class RRT:
         i = 0
         first_time = math.nan
         reason = ""
+        arrays = (nodes, parent, cost, first_child, next_sib, near, stack, meta_i, meta_f)
+        params = (float(g[0]), float(g[1]), self.step_size, gamma, self.star, FIXED_SCALE)
+        grow = _Grower(occ, samples, arrays, params)
         while i < budget.max_samples:
-            i = _grow(
-                occ,
-                samples,
-                i,
-                min(i + self.chunk, budget.max_samples),
-                nodes,
-                parent,
-                cost,
-                first_child,
-                next_sib,
-                near,
-                stack,
-                meta_i,
-                meta_f,
-                g[0],
-                g[1],
-                self.step_size,
-                gamma,
-                self.star,
-                FIXED_SCALE,
-            )
+            i = grow(i, min(i + self.chunk, budget.max_samples))
             if meta_i[_FIRST_IT] >= 0 and math.isnan(first_time):
                 first_time = time.perf_counter() - t0
             if meta_i[_DONE]:

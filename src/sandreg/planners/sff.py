@@ -22,18 +22,27 @@ import math
 import time
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from sandreg._native import F64, I64, PTR, contiguous, fn, grid_arg
 from sandreg.geometry.segments import FIXED_SCALE
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import TourResult, assemble_tour, register_planner, stitch
-from sandreg.planners.rrt import MAX_SAMPLES, _free
+from sandreg.planners.rrt import MAX_SAMPLES, _buf
 from sandreg.tsp import solve_tour
 from sandreg.tsp.solvers import TOUR_METHODS
 
+_c_sff_grow = fn(
+    "sr_sff_grow",
+    I64,
+    *(PTR, I64, I64),  # occ, h, w
+    *(PTR, I64),  # rand, its rows
+    *(PTR, PTR, PTR, PTR, PTR, PTR, PTR),  # nodes, tree, parent, cost, fails, open_list, meta
+    *(PTR, PTR, PTR, I64),  # edge_cost, edge_a, edge_b, their side
+    *(F64, F64, F64, I64, I64),  # step, spacing, connect, max_failures, scale
+)
 
-@njit(cache=True)
+
 def _sff_grow(
     occ: np.ndarray,
     rand: np.ndarray,
@@ -58,57 +67,40 @@ def _sff_grow(
     When every node is closed the frontier is reopened (all nodes, failure counts reset), so
     the forest keeps trying to grow until the budget is spent.
     """
-    h, w = occ.shape
-    sp2 = spacing * spacing
-    cn2 = connect * connect
-    for it in range(rand.shape[0]):
-        n, n_open = meta[0], meta[1]
-        if n_open == 0:
-            for j in range(n):
-                open_list[j] = j
-                fails[j] = 0
-            n_open = n
-            meta[1] = n
-            meta[2] += 1
-        k = min(int(rand[it, 0] * n_open), n_open - 1)
-        u = open_list[k]
-        ang = rand[it, 1] * 2.0 * math.pi
-        cx = round((nodes[u, 0] + step * math.cos(ang)) * scale) / scale
-        cy = round((nodes[u, 1] + step * math.sin(ang)) * scale) / scale
-        ok = 0.0 <= cx < w and 0.0 <= cy < h
-        if ok:
-            for j in range(n):
-                if j != u and (nodes[j, 0] - cx) ** 2 + (nodes[j, 1] - cy) ** 2 < sp2:
-                    ok = False
-                    break
-        if ok:
-            ok = _free(occ, nodes[u, 0], nodes[u, 1], cx, cy, scale)
-        if not ok:
-            fails[u] += 1
-            if fails[u] >= max_failures:  # close u: swap-remove from the frontier
-                open_list[k] = open_list[n_open - 1]
-                meta[1] = n_open - 1
-            continue
-        nodes[n, 0], nodes[n, 1] = cx, cy
-        tree[n] = tree[u]
-        parent[n] = u
-        cost[n] = cost[u] + math.hypot(cx - nodes[u, 0], cy - nodes[u, 1])
-        open_list[n_open] = n
-        meta[0], meta[1] = n + 1, n_open + 1
-        ta = tree[n]
-        for j in range(n):
-            tb = tree[j]
-            if tb == ta:
-                continue
-            d2 = (nodes[j, 0] - cx) ** 2 + (nodes[j, 1] - cy) ** 2
-            if d2 > cn2:
-                continue
-            c = cost[n] + math.sqrt(d2) + cost[j]
-            if c < edge_cost[ta, tb] and _free(occ, cx, cy, nodes[j, 0], nodes[j, 1], scale):
-                edge_cost[ta, tb] = edge_cost[tb, ta] = c
-                edge_a[ta, tb], edge_b[ta, tb] = n, j
-                edge_a[tb, ta], edge_b[tb, ta] = j, n
-    return rand.shape[0]
+    _g, gp, h, w = grid_arg(occ)
+    rand = contiguous(rand, np.float64).reshape(-1, 2)
+    m = len(edge_cost)
+    forest = (nodes, tree, parent, cost, fails, open_list)
+    # the C loop indexes unchecked: every sample may add a node
+    if min(len(a) for a in forest) < int(meta[0]) + len(rand) or len(meta) < 3:
+        raise ValueError("the forest arrays are too small for the samples")
+    if not edge_cost.shape == edge_a.shape == edge_b.shape == (m, m):
+        raise ValueError("edge_cost, edge_a and edge_b must all be (m, m)")
+    return int(
+        _c_sff_grow(
+            gp,
+            h,
+            w,
+            rand.ctypes.data,
+            len(rand),
+            _buf(nodes, np.float64, 2),
+            _buf(tree, np.int64),
+            _buf(parent, np.int64),
+            _buf(cost, np.float64),
+            _buf(fails, np.int64),
+            _buf(open_list, np.int64),
+            _buf(meta, np.int64),
+            _buf(edge_cost, np.float64, 2, m),
+            _buf(edge_a, np.int64, 2, m),
+            _buf(edge_b, np.int64, 2, m),
+            m,
+            float(step),
+            float(spacing),
+            float(connect),
+            int(max_failures),
+            int(scale),
+        )
+    )
 
 
 def _root_path(

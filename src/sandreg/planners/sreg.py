@@ -465,8 +465,8 @@ def _dilate(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
 
 class SRegFieldPlanner(SRegPlanner):
     """``sreg`` with its pair predictions read off one learned distance field per goal
-    (issue 13; :mod:`sandreg.models.field_pairs`): M network passes instead of
-    M(M-1)/2.  The tour, region-guided legs, fallback, refinement and tour repair are
+    (the distance-field network; :mod:`sandreg.models.field_pairs`): M network passes
+    instead of M(M-1)/2.  The tour, region-guided legs, fallback, refinement and tour repair are
     ``sreg``'s.
 
     Args:
