@@ -8,7 +8,7 @@ Quick start::
     print(result.order, result.cost)
 """
 
-__version__ = "0.1.0"
+from sandreg._version import __version__
 
 from sandreg.errors import GoalError, MapError, SandregError
 from sandreg.maps import OccupancyMap, WorldFrame, load_map

@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 
 from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path
-from sandreg.data.sample import GOAL_RADIUS_PX, Sample
+from sandreg.data.sample import Sample
+from sandreg.geometry.discs import GOAL_RADIUS_PX
 from sandreg.models.pairs import at_least_straight
 
 

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from sandreg.data.generate import GeneratorConfig, make_sample
-from sandreg.data.sample import GOAL_RADIUS_PX, band_mask, disc_mask, disc_window, render_input
+from sandreg.encoding import render_input
 from sandreg.errors import RegistryError
 from sandreg.geometry import path_free, path_length, shortest_path
+from sandreg.geometry.discs import GOAL_RADIUS_PX, band_mask, disc_mask, disc_window
 from sandreg.maps.families import generate_map, list_families
 
 

@@ -21,7 +21,7 @@ def model():
 
 
 def _inputs(n: int = 4) -> torch.Tensor:
-    from sandreg.data.sample import render_input
+    from sandreg.encoding import render_input
 
     sc = load_scenario("complex")
     imgs = [render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 1]) for k in range(n)]
@@ -105,7 +105,7 @@ def small(tmp_path_factory):
 
 
 def _small_inputs(n: int = 4) -> torch.Tensor:
-    from sandreg.data.sample import render_input
+    from sandreg.encoding import render_input
 
     occ = load_scenario("complex").map.occupied[96:160, 96:160]
     free = np.argwhere(~occ)[:, ::-1] + 0.5

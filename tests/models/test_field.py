@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, render_field_input
+from sandreg.encoding import render_field_input
+from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_mask
 from sandreg.geometry.fields import geodesic_field
 from sandreg.geometry.oracle import shortest_paths
 from sandreg.geometry.regions import region_joins

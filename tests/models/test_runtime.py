@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from sandreg.data.sample import render_input
+from sandreg.encoding import render_input
 from sandreg.errors import OptionError
 from sandreg.maps import OccupancyMap
 from sandreg.models.pairs import PairRenderer, at_least_straight
@@ -27,7 +27,7 @@ from sandreg.models.runtime import (
     resolve_runtime,
     shipped_onnx_path,
 )
-from sandreg.planners.predictor import PairPredictor
+from sandreg.prediction import PairPredictor
 from sandreg.scenarios import load_scenario
 
 

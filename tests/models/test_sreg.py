@@ -145,7 +145,7 @@ def test_one_step_lowers_the_loss_on_a_fixed_batch() -> None:
 
 @pytest.mark.slow
 def test_bf16_agrees_with_fp32() -> None:
-    from sandreg.train.precision import cpu_has_fast_bf16
+    from sandreg.models.precision import cpu_has_fast_bf16
 
     if not cpu_has_fast_bf16():
         pytest.skip("no native bf16 on this CPU")
@@ -224,7 +224,7 @@ def test_one_step_lowers_the_loss_of_a_small_network() -> None:
 
 
 def test_bf16_agrees_with_fp32_on_a_small_network() -> None:
-    from sandreg.train.precision import cpu_has_fast_bf16
+    from sandreg.models.precision import cpu_has_fast_bf16
 
     if not cpu_has_fast_bf16():
         pytest.skip("no native bf16 on this CPU")

@@ -11,7 +11,7 @@ from planners.test_oracle_planner import check_tour
 from sandreg.errors import OptionError
 from sandreg.maps import OccupancyMap
 from sandreg.planners import get_planner, plan_tour
-from sandreg.planners.predictor import ArrayRegions, PairPrediction
+from sandreg.prediction import ArrayRegions, PairPrediction
 from sandreg.scenarios import load_scenario
 
 

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from sandreg import __version__
+from sandreg._version import __version__
 from sandreg._json import strict
 from sandreg.planners.base import MultiGoalPlanner, TourResult
 from sandreg.scenarios import load_scenario

@@ -12,7 +12,7 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from sandreg import __version__
+from sandreg._version import __version__
 from sandreg.errors import SandregError, Terminated
 
 # sub-command name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``

@@ -34,8 +34,9 @@ from numpy.typing import NDArray
 from PIL import Image, UnidentifiedImageError
 from scipy import ndimage
 
-from sandreg.data.sample import DEFAULT_BAND_PX, Sample, band_mask
+from sandreg.data.sample import DEFAULT_BAND_PX, Sample
 from sandreg.data.store import DataError
+from sandreg.geometry.discs import band_mask
 from sandreg.geometry.oracle import VisibilityGraph
 from sandreg.maps.netframe import resize_to_network
 

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sandreg.data.sample import DEFAULT_BAND_PX, GOAL_RADIUS_PX, Sample, band_mask
+from sandreg.data.sample import DEFAULT_BAND_PX, Sample
+from sandreg.geometry.discs import GOAL_RADIUS_PX, band_mask
 from sandreg.geometry.oracle import VisibilityGraph
 from sandreg.maps.families import generate_map, get_family, list_families
 

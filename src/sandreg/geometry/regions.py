@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg import _native
-from sandreg.data.sample import GOAL_RADIUS_PX, disc_mask, disc_window
+from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_mask, disc_window
 from sandreg.geometry.oracle import in_chunks
 
 

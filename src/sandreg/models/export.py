@@ -144,7 +144,7 @@ def calibration_images(
 ) -> NDArray[np.float32]:
     """``(n, 3, 256, 256)`` network inputs on maps of ``families`` in turn (default: all
     families), two random free goals each."""
-    from sandreg.data.sample import render_input
+    from sandreg.encoding import render_input
     from sandreg.maps.families import generate_map, list_families
 
     rng = np.random.default_rng(seed)

@@ -36,12 +36,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX, Sample, disc_window
+from sandreg.data.sample import Sample
+from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_window
 from sandreg.geometry.regions import BandLevels, band_masks
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.models.pairs import check_lengths, finish_prediction, pairs_array
-from sandreg.planners.predictor import PairPrediction
+from sandreg.prediction import PairPrediction
 
 BAND_REL = 0.1
 """Default relative slack of the geodesic band (a share of the predicted length)."""
@@ -50,11 +51,11 @@ BAND_PX = 12.0
 
 
 class FieldPairPredictor:
-    """A :class:`~sandreg.planners.predictor.PairPredictor` around a field network's batch
+    """A :class:`~sandreg.prediction.PairPredictor` around a field network's batch
     forward pass.
 
     Subclasses implement :meth:`forward_fields`: ``(B, 2, S, S)`` uint8 inputs
-    (:func:`sandreg.data.sample.render_field_input`) -> fields ``(B, R, R)`` normalised by
+    (:func:`sandreg.encoding.render_field_input`) -> fields ``(B, R, R)`` normalised by
     the input's diagonal ``S * sqrt(2)`` (any square resolution ``R`` dividing ``S``).
 
     Args:
@@ -214,7 +215,7 @@ class FieldPairPredictor:
 
 @dataclass(frozen=True)
 class FieldPrediction(PairPrediction):
-    """A :class:`~sandreg.planners.predictor.PairPrediction` with, per pair, the gap
+    """A :class:`~sandreg.prediction.PairPrediction` with, per pair, the gap
     between its two fields' readings (map pixels; a confidence signal) and the number of
     network passes made."""
 

@@ -7,8 +7,8 @@ import torch
 from numpy.typing import NDArray
 
 from sandreg.models.pairs import NetworkPairPredictor
+from sandreg.models.precision import autocast, resolve_precision
 from sandreg.models.sreg import SRegNet
-from sandreg.train.precision import autocast, resolve_precision
 
 
 class Predictor(NetworkPairPredictor):

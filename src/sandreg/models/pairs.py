@@ -4,7 +4,7 @@ Torch-free: the runtimes (:mod:`sandreg.models.inference` for PyTorch,
 :mod:`sandreg.models.runtime` for ONNX Runtime) supply only a batch forward pass; rendering
 the inputs, the network frame and the bookkeeping live here once.
 
-Inputs are drawn as in training (:func:`sandreg.data.sample.render_input`) but incrementally:
+Inputs are drawn as in training (:func:`sandreg.encoding.render_input`) but incrementally:
 the map is drawn once, and each pair only paints its two goal discs into a copy, inside a
 small window (byte-identical to ``render_input``; tested).
 
@@ -29,10 +29,10 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX, disc_window
+from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_window
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.predictor import PairPrediction, RegionStack
+from sandreg.prediction import PairPrediction, RegionStack
 
 
 def at_least_straight(
@@ -196,7 +196,7 @@ class NetRegions:
 
 
 class NetworkPairPredictor:
-    """A :class:`~sandreg.planners.predictor.PairPredictor` around a batch forward pass.
+    """A :class:`~sandreg.prediction.PairPredictor` around a batch forward pass.
 
     Subclasses implement :meth:`forward`: ``(B, 3, S, S)`` float32 inputs in [0, 1] ->
     region probabilities ``(B, R, R)`` (any square resolution ``R``) and lengths ``(B,)``

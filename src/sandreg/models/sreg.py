@@ -172,7 +172,7 @@ preset = PRESETS.get
 class SRegNet(nn.Module):
     """The multi-task network.
 
-    Input ``(B, 3, H, W)`` float RGB in [0, 1] (see :func:`sandreg.data.sample.render_input`),
+    Input ``(B, 3, H, W)`` float RGB in [0, 1] (see :func:`sandreg.encoding.render_input`),
     ``H == W == config.input_size``.
     """
 

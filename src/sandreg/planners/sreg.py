@@ -2,7 +2,7 @@
 regions guide the legs.
 
 1. **Predict.**  For every one of the M(M-1)/2 goal pairs, the network (any
-   :class:`~sandreg.planners.predictor.PairPredictor`) predicts the shortest-path length and
+   :class:`~sandreg.prediction.PairPredictor`) predicts the shortest-path length and
    the promising region, on maps of any size (the predictor works through the network frame;
    planning stays at full resolution).  By default (``lengths="region"``) a pair's length is
    that of a real path kept to its predicted region (:mod:`sandreg.models.pairs`);
@@ -46,14 +46,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX
+from sandreg.geometry.discs import GOAL_RADIUS_PX
 from sandreg.geometry.paths import grid_path, shorten_path
 from sandreg.geometry.regions import connect_region
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.models.field_pairs import BAND_PX, BAND_REL
 from sandreg.planners.base import LegRecord, TourResult, assemble_tour
-from sandreg.planners.predictor import PairPredictor
 from sandreg.planners.rrt import RRT, Budget, PlanResult
 from sandreg.planners.sampling import (
     GoalBiasedSampler,
@@ -61,6 +60,7 @@ from sandreg.planners.sampling import (
     UniformSampler,
     hybrid_sampler,
 )
+from sandreg.prediction import PairPredictor
 from sandreg.tsp import solve_tour
 from sandreg.tsp.solvers import TOUR_METHODS
 

@@ -9,8 +9,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from sandreg.data.sample import GOAL_RADIUS_PX
 from sandreg.data.store import Dataset
+from sandreg.geometry.discs import GOAL_RADIUS_PX
 
 
 def _disc_offsets(radius: float) -> NDArray[np.int64]:
@@ -169,7 +169,7 @@ class FieldTensors(_SampleTensors):
     """Samples with distance fields (``sandreg data fields``) as field-network tensors.
 
     Items are ``(image (2, H, W) float in [0, 1], target (1, H, W) float, 0, index)``: the
-    image is :func:`sandreg.data.sample.render_field_input` of the sample's start, the
+    image is :func:`sandreg.encoding.render_field_input` of the sample's start, the
     target its exact distance field divided by the map's diagonal (``inf`` where the start
     does not reach).  ``augment`` flips/rotates like :class:`PairTensors`.
     """
@@ -193,7 +193,7 @@ class FieldTensors(_SampleTensors):
         self.source_index = a["index"]
 
     def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
-        from sandreg.data.sample import render_field_input
+        from sandreg.encoding import render_field_input
 
         occ = np.unpackbits(self.occupied[k], axis=-1, count=self.width).astype(bool)
         img = render_field_input(occ, self.start[k]).astype(np.float32) / np.float32(255.0)

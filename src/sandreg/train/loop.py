@@ -44,10 +44,10 @@ from sandreg.models.checkpoint import (
     write_checkpoint_file,
 )
 from sandreg.models.loss import DEFAULT_ALPHAS, PATH_LOG_FLOOR, geometric_loss
+from sandreg.models.precision import autocast, resolve_precision
 from sandreg.models.sreg import preset
 from sandreg.train.commit import commit, recover
 from sandreg.train.data import FieldTensors, PairTensors
-from sandreg.train.precision import autocast, resolve_precision
 
 log = logging.getLogger(__name__)
 
