@@ -5,23 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sandreg.evaluation import Evaluation, region_connects
-
-
-def test_region_connects_only_through_free_pixels() -> None:
-    occ = np.zeros((40, 40), bool)
-    occ[:, 20] = True  # a wall with no door
-    a, b = np.array([5.5, 20.5]), np.array([35.5, 20.5])
-    straight = np.zeros((40, 40), bool)
-    straight[18:23, :] = True  # a band straight through the wall
-    assert not region_connects(occ, straight, a, b)
-    occ[2:6, 20] = False  # a door at the top; a region that goes through it connects
-    around = straight.copy()
-    around[0:23, 3:8] = True
-    around[0:6, 3:38] = True
-    around[0:23, 33:38] = True
-    assert region_connects(occ, around, a, b)
-    assert not region_connects(occ, straight, a, b)
+from sandreg.evaluation import Evaluation
 
 
 def test_metrics_by_detour_family_and_against_the_straight_line() -> None:

@@ -46,6 +46,58 @@ def test_validation_errors_name_the_goal(m, goals, pattern) -> None:
         validate_goals(m, goals)
 
 
+@pytest.mark.parametrize(
+    ("goals", "index", "point", "reason"),
+    [
+        ([[1.5, 1.5]], None, None, "need at least 2 goals, got 1"),
+        ([1.5, 1.5, 3.0], None, None, "goals must be an (M, 2) array of (x, y), got shape (3,)"),
+        ([[1.5, 1.5], [np.nan, 3.0]], 1, None, "has non-finite coordinates (nan, 3)"),
+        (
+            [[1.5, 1.5], [25.0, 3.0]],
+            1,
+            (25.0, 3.0),
+            "is outside the map (x in [0, 20), y in [0, 20))",
+        ),
+        ([[1.5, 1.5], [7.0, 7.0]], 1, (7.0, 7.0), "is inside an obstacle"),
+        ([[1.5, 1.5], [3.0, 3.0], [1.5, 1.5]], 2, (1.5, 1.5), "duplicates goal 0"),
+        (
+            [[1.5, 1.5], [3.0, 3.0], [17.5, 3.0]],
+            2,
+            (17.5, 3.0),
+            "is unreachable from goal 0 at (1.5, 1.5): they lie in different connected "
+            "components of free space",
+        ),
+    ],
+)
+def test_validation_errors_carry_their_parts(m, goals, index, point, reason) -> None:
+    """``index``, ``point`` and ``reason`` say what the message says, and the message is
+    ``goal <index> at (<x>, <y>) <reason>`` (``goal <index> <reason>`` without a point)."""
+    with pytest.raises(GoalError) as info:
+        validate_goals(m, goals)
+    exc = info.value
+    assert (exc.index, exc.point, exc.reason) == (index, point, reason)
+    if index is None:
+        assert str(exc) == reason
+    elif point is None:
+        assert str(exc) == f"goal {index} {reason}"
+    else:
+        assert str(exc) == f"goal {index} at ({point[0]:g}, {point[1]:g}) {reason}"
+    assert all(type(v) is float for v in exc.point or ())
+
+
+def test_goal_errors_keep_their_parts_when_pickled(m) -> None:
+    import pickle
+
+    with pytest.raises(GoalError) as info:
+        validate_goals(m, [[1.5, 1.5], [7.0, 7.0]])
+    again = pickle.loads(pickle.dumps(info.value))
+    assert type(again) is GoalError and str(again) == str(info.value)
+    assert (again.index, again.point, again.reason) == (1, (7.0, 7.0), "is inside an obstacle")
+    plain = pickle.loads(pickle.dumps(GoalError("no goals")))
+    assert (plain.index, plain.point, plain.reason) == (None, None, "no goals")
+    assert str(plain) == "no goals"
+
+
 def test_valid_goals_pass(m) -> None:
     out = validate_goals(m, [[1.5, 1.5], [12, 18], [5.0, 5.0]])  # (5, 5) is a corner: free
     assert out.shape == (3, 2)

@@ -13,7 +13,8 @@ PACKAGE = Path(sandreg.__file__).resolve().parent
 
 # bottom to top: a unit may import units of its own layer or below
 LAYERS = [
-    {"errors", "_json", "_killpoint", "_native", "registry", "_atomic", "_extras", "_version"},
+    {"errors", "_json", "_killpoint", "_native", "registry", "_atomic", "_extras", "_version"}
+    | {"_cpu", "_files"},
     {"geometry"},
     {"encoding", "maps", "tsp"},
     {"prediction", "goals", "scenarios"},

@@ -1,4 +1,4 @@
-/* The grid kernels of sandreg.geometry.regions (Python side: sandreg/geometry/_gridjit.py):
+/* The grid kernels of sandreg.geometry.regions (Python side: sandreg/geometry/grid.py):
  * the A* of region paths over free pixel centres (8 neighbours, no corner cutting) with a
  * cost factor for pixels outside a preferred mask; grid distances (Dial's algorithm); and
  * the bands' joining levels (a bottleneck search on a bucket queue) and band masks.
@@ -91,6 +91,13 @@ static inline i64 heap_pop(Heap *q) {
 
 /* ---- masked A* ------------------------------------------------------------------------- */
 
+/* The move rule of the grid searches (sandreg.geometry.grid.moves, on whole arrays): from
+ * pixel u to its neighbour v = u + dr * w + dc (inside the grid), v must be free and, for a
+ * diagonal move, both pixels beside it too (no corner cutting). */
+static inline bool move_ok(const u8 *free_, i64 u, i64 v, i64 dr, i64 dc) {
+    return free_[v] && (dr == 0 || dc == 0 || (free_[v - dc] && free_[u + dc]));
+}
+
 /* The pixels from start to goal along parent links: *out (malloc'd), *n_out of them. */
 static int chain(const i64 *parent, i64 start, i64 goal, i64 **out, i64 *n_out) {
     i64 count = 1;
@@ -156,9 +163,8 @@ SR_EXPORT int sr_masked_astar(const u8 *free_, const u8 *inside, i64 h, i64 w, d
                 const i64 vc = uc + dc;
                 if (vc < 0 || vc >= w) continue;
                 const i64 v = vr * w + vc;
-                if (!free_[v]) continue;
+                if (!move_ok(free_, u, v, dr, dc)) continue;
                 const bool diag = dr != 0 && dc != 0;
-                if (diag && !(free_[v - dc] && free_[u + dc])) continue;
                 if (closed[v]) continue;
                 const double fv = inside[v] ? 1.0 : penalty;
                 const double step = diag ? SQRT2 : 1.0;
@@ -237,9 +243,8 @@ SR_EXPORT int sr_grid_distances(const u8 *free_, i64 h, i64 w, i64 source, doubl
                     const i64 vc = uc + dc;
                     if (vc < 0 || vc >= w) continue;
                     const i64 v = vr * w + vc;
-                    if (!free_[v]) continue;
+                    if (!move_ok(free_, u, v, dr, dc)) continue;
                     const bool diag = dr != 0 && dc != 0;
-                    if (diag && !(free_[v - dc] && free_[u + dc])) continue;
                     if (done[v]) continue;
                     const double nd = du + (diag ? SQRT2 : 1.0);
                     if (nd < dist[v]) {
@@ -323,7 +328,7 @@ static inline bool into_bucket(Buckets *bs, i64 *nxt, i64 v, i64 k) {
     return true;
 }
 
-/* One pair's level (sandreg.geometry._gridjit.band_level documents it): free h x w
+/* One pair's level (sandreg.geometry.grid.band_level documents it): free h x w
  * bytes; fa, fb float32 fields of width fw (a value per factor x factor cells); the
  * through cells ta, tb, the sources (flat indices); tg the targets (h x w bytes); mark
  * h * w int8 (0 on entry and on return); nxt, stack, touched h * w each. */

@@ -8,20 +8,44 @@ Quick start::
     print(result.order, result.cost)
 """
 
+from sandreg._extras import MissingExtra
 from sandreg._version import __version__
-
-from sandreg.errors import GoalError, MapError, SandregError
+from sandreg.errors import (
+    GoalError,
+    MapError,
+    OptionError,
+    OutputError,
+    RegistryError,
+    SandregError,
+    ScenarioError,
+)
+from sandreg.geometry.oracle import VisibilityGraph, shortest_path, shortest_paths
 from sandreg.maps import OccupancyMap, WorldFrame, load_map
-from sandreg.planners import TourResult, get_planner, list_planners, plan_tour
+from sandreg.planners import (
+    DEFAULT_PLANNER,
+    LegRecord,
+    TourResult,
+    get_planner,
+    list_planners,
+    plan_tour,
+)
 from sandreg.scenarios import list_scenarios, load_scenario
 from sandreg.tsp import solve_tour
 
 __all__ = [
+    "DEFAULT_PLANNER",
     "GoalError",
+    "LegRecord",
     "MapError",
+    "MissingExtra",
     "OccupancyMap",
+    "OptionError",
+    "OutputError",
+    "RegistryError",
     "SandregError",
+    "ScenarioError",
     "TourResult",
+    "VisibilityGraph",
     "WorldFrame",
     "__version__",
     "get_planner",
@@ -30,5 +54,7 @@ __all__ = [
     "load_map",
     "load_scenario",
     "plan_tour",
+    "shortest_path",
+    "shortest_paths",
     "solve_tour",
 ]

@@ -6,6 +6,8 @@ the command-line interface turns these into a one-line message and exit code 2.
 
 from __future__ import annotations
 
+import functools
+
 
 class SandregError(Exception):
     """Base class of all user-facing sandreg errors."""
@@ -16,7 +18,47 @@ class MapError(SandregError):
 
 
 class GoalError(SandregError):
-    """A goal is outside the map, in an obstacle, duplicated, unreachable, or too few."""
+    """A goal is outside the map, in an obstacle, duplicated, unreachable, or too few.
+
+    The message names the goal; :func:`sandreg.goals.validate_goals` also gives its parts, so
+    that a caller can say the same in other words (the command line gives world coordinates)
+    without reading the message.
+
+    Attributes:
+        index: the position of the goal at fault among the goals as given; None for an error
+            about the set (fewer than two goals, a wrong shape) or from reading goals.
+        point: that goal's ``(x, y)`` as given, where the message locates the goal there
+            (``"goal 3 at (12, 40.5) ..."``); None otherwise (no goal, or one whose
+            coordinates are not finite: they are in the reason).
+        reason: what is wrong: the message's text after the goal's location (``"is inside an
+            obstacle"``), or the whole message when it names no goal.
+
+    Example::
+
+        try:
+            validate_goals(occupancy, goals)
+        except GoalError as exc:
+            print(exc.index, exc.point, exc.reason)  # 1 (300.0, 20.0) is outside the map ...
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        index: int | None = None,
+        point: tuple[float, float] | None = None,
+        reason: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.index = index
+        self.point = point
+        self.reason = message if reason is None else reason
+
+    def __reduce__(self) -> tuple[object, ...]:  # keep the fields across processes
+        rebuild = functools.partial(
+            type(self), index=self.index, point=self.point, reason=self.reason
+        )
+        return (rebuild, self.args)
 
 
 class ScenarioError(SandregError):

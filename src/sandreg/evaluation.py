@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path
 from sandreg.data.sample import Sample
-from sandreg.geometry.discs import GOAL_RADIUS_PX
+from sandreg.geometry.regions import region_joins
 from sandreg.models.pairs import at_least_straight
 
 
@@ -40,21 +40,6 @@ def path_coverage(
     c = np.clip(np.floor(s[:, 0]).astype(int), 0, w - 1)
     r = np.clip(np.floor(s[:, 1]).astype(int), 0, h - 1)
     return float(region[r, c].mean())
-
-
-def region_connects(
-    occupied: NDArray[np.bool_],
-    region: NDArray[np.bool_],
-    start: NDArray[np.float64],
-    goal: NDArray[np.float64],
-    radius: float = GOAL_RADIUS_PX,
-) -> bool:
-    """True when the region plus the two goal discs joins the goals through free pixels
-    (4-connected): what a region-guided planner needs to avoid its fallback
-    (:func:`sandreg.geometry.regions.region_joins`, the check the planner's repair uses)."""
-    from sandreg.geometry.regions import region_joins
-
-    return region_joins(occupied, region, start, goal, radius)
 
 
 def region_area(occupied: NDArray[np.bool_], region: NDArray[np.bool_]) -> float:
@@ -163,13 +148,14 @@ def evaluate_samples(
     """Predict every sample and compare with its exact labels.
 
     ``lengths``: ``region`` judges the lengths the planner uses by default (a real path kept
-    to the predicted region, :func:`sandreg.models.pairs.region_lengths`), ``regression`` the
-    regression head's (raised to the straight line).  Either way each case also records the
-    regression head's own output (``network``).
+    to the predicted region, :func:`sandreg.planners.lengths.region_lengths`), ``regression``
+    the network's own (raised to the straight line).  Either way each case also records the
+    network's own output (``network``).
     """
-    from sandreg.models.pairs import check_lengths, region_lengths
+    from sandreg.planners.lengths import LENGTHS, region_lengths
 
-    check_lengths(lengths)
+    if lengths not in LENGTHS:
+        raise ValueError(f"lengths must be one of {', '.join(LENGTHS.names())}, got {lengths!r}")
     ev = Evaluation(lengths=lengths)
     busy = geo_s = 0.0
     batch: list[Sample] = []
@@ -205,7 +191,7 @@ def evaluate_samples(
                     "iou": iou,
                     "coverage": path_coverage(hard, s.path),
                     "area": region_area(s.occupied, hard),
-                    "region_connected": region_connects(s.occupied, hard, s.start, s.goal),
+                    "region_connected": region_joins(s.occupied, hard, s.start, s.goal),
                     "from_region": math.isfinite(geo),
                     "family": s.family,
                 }

@@ -21,6 +21,12 @@ def _fmt(p: ArrayLike) -> str:
     return f"({x:g}, {y:g})"
 
 
+def _goal_error(k: int, p: ArrayLike, reason: str) -> GoalError:
+    """``goal k at (x, y) <reason>``, with its parts."""
+    x, y = (float(v) for v in np.asarray(p, dtype=float).ravel()[:2])
+    return GoalError(f"goal {k} at {_fmt((x, y))} {reason}", index=k, point=(x, y), reason=reason)
+
+
 def parse_goals(text: str) -> NDArray[np.float64]:
     """Parse ``"x,y;x,y;..."`` into an ``(M, 2)`` array."""
     goals = []
@@ -175,7 +181,9 @@ def validate_goals(m: OccupancyMap, goals: ArrayLike, *, min_goals: int = 2) -> 
     Raises:
         GoalError: fewer than ``min_goals`` goals; a goal outside the map or in an obstacle;
             two goals at the same point; goals in different free components (unreachable).
-            The message names the offending goal's index and coordinates.
+            The message names the offending goal's index and coordinates, and the error
+            carries them as ``index``, ``point`` and ``reason`` (None, None and the message
+            for an error about the set of goals).
     """
     g = np.asarray(goals, dtype=np.float64)
     if g.ndim != 2 or g.shape[1] != 2:
@@ -184,27 +192,29 @@ def validate_goals(m: OccupancyMap, goals: ArrayLike, *, min_goals: int = 2) -> 
         raise GoalError(f"need at least {min_goals} goals, got {len(g)}")
     for k, p in enumerate(g):
         if not np.all(np.isfinite(p)):
-            raise GoalError(f"goal {k} has non-finite coordinates {_fmt(p)}")
+            reason = f"has non-finite coordinates {_fmt(p)}"
+            raise GoalError(f"goal {k} {reason}", index=k, reason=reason)
     inside = m.contains(g)
     for k in map(int, np.flatnonzero(~inside)):
-        raise GoalError(
-            f"goal {k} at {_fmt(g[k])} is outside the map "
-            f"(x in [0, {m.width}), y in [0, {m.height}))"
+        raise _goal_error(
+            k, g[k], f"is outside the map (x in [0, {m.width}), y in [0, {m.height}))"
         )
     free = m.points_free(g)
     for k in map(int, np.flatnonzero(~free)):
-        raise GoalError(f"goal {k} at {_fmt(g[k])} is inside an obstacle")
+        raise _goal_error(k, g[k], "is inside an obstacle")
     fixed = to_fixed(g)
     seen: dict[tuple[int, int], int] = {}
     for k, key in enumerate(map(tuple, fixed.tolist())):
         if key in seen:
-            raise GoalError(f"goal {k} at {_fmt(g[k])} duplicates goal {seen[key]}")
+            raise _goal_error(k, g[k], f"duplicates goal {seen[key]}")
         seen[key] = k
     labels = [m.component_of(p) for p in g]
     for k in range(1, len(g)):
         if labels[k] != labels[0]:
-            raise GoalError(
-                f"goal {k} at {_fmt(g[k])} is unreachable from goal 0 at {_fmt(g[0])}: "
-                "they lie in different connected components of free space"
+            raise _goal_error(
+                k,
+                g[k],
+                f"is unreachable from goal 0 at {_fmt(g[0])}: "
+                "they lie in different connected components of free space",
             )
     return g

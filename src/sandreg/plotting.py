@@ -1,4 +1,4 @@
-"""Pictures of maps, goals, tours and regions (matplotlib, off-screen).
+"""Pictures: a tour on its map (Pillow), and datasets and benchmarks (matplotlib, off-screen).
 
 Planners never plot; they return data, and these functions draw it.
 """
@@ -39,20 +39,6 @@ def _save(fig: Any, path: str | os.PathLike[str], *, dpi: int) -> None:
         fig.savefig(tmp, dpi=dpi, format="png")
 
 
-def _crop_to_known(ax: Any, occupancy: OccupancyMap, result: TourResult) -> None:
-    """Show only the known part of a map with unknown space (ROS maps), and the goals."""
-    if occupancy.unknown is None:
-        return
-    rows, cols = np.nonzero(~occupancy.unknown)
-    if not len(rows):
-        return
-    xs = np.concatenate([cols, cols + 1, result.goals[:, 0]])
-    ys = np.concatenate([rows, rows + 1, result.goals[:, 1]])
-    pad = 0.02 * max(occupancy.shape)
-    ax.set_xlim(max(0.0, xs.min() - pad), min(occupancy.width, xs.max() + pad))
-    ax.set_ylim(min(occupancy.height, ys.max() + pad), max(0.0, ys.min() - pad))
-
-
 def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
     """Obstacles black, free white, in the pixel frame (origin top-left, y down)."""
     h, w = occupancy.shape
@@ -68,60 +54,6 @@ def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
     ax.set_ylim(h, 0)
     ax.set_xticks([])
     ax.set_yticks([])
-
-
-def draw_region(
-    ax: Any, region: NDArray[np.float64], shape: tuple[int, int], alpha: float = 0.5
-) -> None:
-    """Overlay a probability map (values 0..1) in red."""
-    h, w = shape
-    rgba = np.zeros((*region.shape, 4))
-    rgba[..., 0] = 0.8
-    rgba[..., 3] = np.clip(region, 0, 1) * alpha
-    ax.imshow(rgba, extent=(0, w, h, 0), interpolation="nearest")
-
-
-def draw_goals(ax: Any, goals: NDArray[np.float64], order: list[int] | None = None) -> None:
-    ax.scatter(goals[:, 0], goals[:, 1], s=70, c="tab:red", edgecolors="white", zorder=5)
-    for k, (x, y) in enumerate(goals):
-        ax.annotate(
-            str(k),
-            (x, y),
-            xytext=(4, -4),
-            textcoords="offset points",
-            fontsize=9,
-            color="tab:blue",
-            weight="bold",
-            zorder=6,
-        )
-
-
-def draw_tour(ax: Any, result: TourResult) -> None:
-    """The closed path; legs that needed a fallback are drawn dashed in magenta."""
-    if not len(result.path):
-        return
-    ax.plot(result.path[:, 0], result.path[:, 1], "-", color="tab:orange", lw=1.8, zorder=4)
-    flagged = {(r.start, r.end) for r in result.fallback_legs}
-    for (a, b), leg in zip(itertools.pairwise(result.order), result.legs):
-        if (a, b) in flagged:
-            ax.plot(leg[:, 0], leg[:, 1], "--", color="magenta", lw=2.0, zorder=4.5)
-
-
-def draw_leg_regions(ax: Any, result: TourResult, occupancy: OccupancyMap) -> None:
-    """The predicted regions of the tour's legs (their free pixels), a colour per leg."""
-    regions = result.extras.get("leg_regions", [])
-    if not regions:
-        return
-    h, w = occupancy.shape
-    free = occupancy.free
-    rgba = np.zeros((h, w, 4))
-    palette = [(0.12, 0.47, 0.71), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74), (0.55, 0.34, 0.29)]
-    for k, (_, _, region) in enumerate(regions):
-        mask = region & free
-        colour = palette[k % len(palette)]
-        rgba[mask, :3] = colour
-        rgba[mask, 3] = np.minimum(rgba[mask, 3] + 0.22, 0.6)
-    ax.imshow(rgba, extent=(0, w, h, 0), interpolation="nearest", zorder=2)
 
 
 def save_tour_image(
@@ -148,12 +80,10 @@ def save_tour_image(
         rgb[occupancy.unknown] = 170.0
     palette = [(31, 120, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75)]
     free = occupancy.free
-    for k, (_, _, region) in enumerate(result.extras.get("leg_regions", [])):
+    leg_regions = result.learned.leg_regions if result.learned is not None else []
+    for k, (_, _, region) in enumerate(leg_regions):
         mask = np.asarray(region, dtype=bool) & free
         rgb[mask] = 0.7 * rgb[mask] + 0.3 * np.array(palette[k % len(palette)])
-    for region in result.extras.get("regions", []):
-        alpha = 0.5 * np.clip(np.asarray(region, dtype=np.float64), 0.0, 1.0)[..., None]
-        rgb = (1 - alpha) * rgb + alpha * np.array([204.0, 0.0, 0.0])
     x0, y0, x1, y1 = 0.0, 0.0, float(w), float(h)
     if occupancy.unknown is not None and (~occupancy.unknown).any():
         rows, cols = np.nonzero(~occupancy.unknown)

@@ -2,9 +2,9 @@
 
 A :class:`PairPredictor` takes a map and ``K`` goal pairs and returns, in the *map's* frame,
 the predicted shortest-path length of each pair (pixels) and its promising region (a
-probability per map pixel).  The S&Reg network implements it
-(:mod:`sandreg.models.pairs`); the planner only sees this protocol, so it never imports
-torch and the network never knows about planners.
+probability per map pixel).  The networks implement it (:mod:`sandreg.models.pairs`,
+:mod:`sandreg.models.field_pairs`); the planners only see this protocol, so they never
+import torch, and the networks never know about planners: this module lies below both.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
 
 
@@ -33,17 +34,18 @@ class PairPrediction:
     """Predictions for ``K`` goal pairs of one map.
 
     Attributes:
-        lengths: ``(K,)`` predicted shortest-path lengths in map pixels.
+        lengths: ``(K,)`` the network's shortest-path lengths in map pixels (never below
+            the straight line).
         regions: the ``K`` promising regions on the map's grid (see :class:`RegionStack`).
-        timings: seconds spent, by stage (``render``, ``inference``, ``lengths``).
-        from_region: ``(K,)`` True where a length is a real path's that keeps to the region
-            (not a regression's); None when the predictor does not say.
+        timings: seconds spent, by stage (``render``, ``inference``, a field predictor's
+            ``regions``).
+        frame: the network frame the prediction was made in (None: the map's own grid).
     """
 
     lengths: NDArray[np.float64]
     regions: RegionStack
     timings: dict[str, float] = field(default_factory=dict)
-    from_region: NDArray[np.bool_] | None = None
+    frame: NetworkFrame | None = None
 
 
 @runtime_checkable
@@ -51,6 +53,8 @@ class PairPredictor(Protocol):
     """Predicts lengths and regions for goal pairs on a map."""
 
     name: str
+    """What runs the network (the runtime), for reports.  A network's predictor also says
+    its ``kind`` (``sreg``, ``field``)."""
 
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
         """``pairs``: ``(K, 2, 2)`` — pair k goes from ``pairs[k, 0]`` to ``pairs[k, 1]``,

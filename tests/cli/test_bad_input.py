@@ -37,7 +37,8 @@ from sandreg.cli.main import main
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
 from sandreg.models.checkpoint import shipped_weights_path
-from sandreg.models.runtime import shipped_onnx_path
+from sandreg.models.kinds import get_kind
+from sandreg.models.runtime import shipped_path
 
 HUGE = str(2**80)
 PLAN = ["plan", "--scenario", "simple", "--planner", "oracle"]
@@ -286,7 +287,7 @@ CASES: list[tuple[list[str], str]] = [
     (["bench", "sreg", "--field-weights", "{badonnx}"], "--field-weights"),
     (["bench", "sreg", "--field", "--field-weights", "{sregonnx}"], "distance-field"),
     (["bench", "paper", "--out", "p", "--field-weights", "{badonnx}"], "bad.onnx"),
-    (["plan", "--scenario", "simple", "--planner", "sreg-field", "--weights", "{badpt}"], "onnx"),
+    (["plan", "--scenario", "simple", "--planner", "sreg-field", "--weights", "{badpt}"], "bad.pt"),
     (["evaluate", "--data", "{ds}", "--split", "all", "--out", "r"], "64x64"),
     ([*EVAL, "--lengths", "bogus"], "--lengths"),
     (["evaluate", "--data", "{ds}", "--out", "{file}"], "notes.txt"),
@@ -412,7 +413,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "bools": str(root / "bools.json"),
         "ro": str(ro),
         "shipped": str(shipped_weights_path()),
-        "sregonnx": str(shipped_onnx_path("openvino")),
+        "sregonnx": str(shipped_path(get_kind("sreg"), "openvino")),
         "_root": str(root),
     }
 

@@ -29,38 +29,27 @@ def _first_goals(monkeypatch: pytest.MonkeyPatch, module: object, n: int) -> Non
 
 @pytest.fixture(scope="module")
 def networks_loaded_once():
-    """The shipped S&Reg network and each distance-field network loaded once for this
-    module's in-process benches (each bench, and the check of ``--field-weights``, loads
-    its own: seconds each).  ``load_predictor`` for the shipped weights on the CPU gives
-    that one (its regression view for ``lengths="regression"``), ``OpenVinoFieldPredictor``
-    the one of its file; the thread count asked for is not applied.  Other weights and
-    settings load as they always do."""
+    """Each network loaded once for this module's in-process benches (each bench, and the
+    check of ``--field-weights``, loads its own: seconds each): ``load_predictor`` on the
+    CPU gives the one already loaded for the same kind, weights, runtime, batch size and
+    options; the thread count asked for is not applied.  Other devices load as always."""
     from sandreg.models import runtime
 
-    real_load, real_field = runtime.load_predictor, runtime.OpenVinoFieldPredictor
+    real_load = runtime.load_predictor
     loaded: dict[tuple[object, ...], object] = {}
 
-    def load_predictor(weights=None, *, device="cpu", runtime="auto", batch_size=None, **kw):
-        lengths = kw.pop("lengths", "region")
-        if weights is not None or device != "cpu":
-            kw["lengths"] = lengths
-            return real_load(weights, device=device, runtime=runtime, batch_size=batch_size, **kw)
-        key = ("sreg", runtime, batch_size)
-        if key not in loaded:
-            loaded[key] = real_load(device=device, runtime=runtime, batch_size=batch_size, **kw)
-        p = loaded[key]
-        return p if lengths == "region" else p.using(lengths)  # type: ignore[attr-defined]
-
-    def field_predictor(path=None, **kw):
+    def load_predictor(kind="sreg", runtime="auto", weights=None, *, device="cpu", **kw):
+        if device != "cpu":
+            return real_load(kind, runtime, weights, device=device, **kw)
         kw.pop("threads", None)
-        key = ("field", None if path is None else str(Path(path).resolve()), *sorted(kw.items()))
+        where = None if weights is None else str(Path(weights).resolve())
+        key = (kind, runtime, where, *sorted(kw.items()))
         if key not in loaded:
-            loaded[key] = real_field(path, **kw)
+            loaded[key] = real_load(kind, runtime, weights, device=device, **kw)
         return loaded[key]
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(runtime, "load_predictor", load_predictor)
-        mp.setattr(runtime, "OpenVinoFieldPredictor", field_predictor)
         yield loaded
 
 
@@ -68,9 +57,10 @@ def networks_loaded_once():
 def field_onnx() -> str:
     """A distance-field network for ``--field-weights``: the shipped one (a file; exporting
     the untrained ``tiny_field_onnx`` costs seconds, the slow tests use that)."""
-    from sandreg.models.runtime import shipped_onnx_path
+    from sandreg.models.kinds import get_kind
+    from sandreg.models.runtime import shipped_path
 
-    path = shipped_onnx_path("field")
+    path = shipped_path(get_kind("field"), "openvino")
     if not path.is_file():
         pytest.skip("no shipped field network")
     return str(path)
@@ -326,8 +316,12 @@ def test_bench_inference_settings_loads_and_table_with_stand_in_networks(
     on its runtime's shipped file, spinning for ONNX Runtime only, both loads, the ratios,
     the table.  (The networks themselves: the slow test above and the next one.)"""
     from sandreg.bench import inference
-    from sandreg.models import runtime
-    from sandreg.models.runtime import shipped_onnx_path
+    from sandreg.models import backends, pairs
+    from sandreg.models.kinds import get_kind
+    from sandreg.planners import lengths
+
+    def shipped_onnx_path(runtime: str) -> Path:
+        return backends.shipped_path(get_kind("sreg"), runtime)
 
     state = {"busy": 0, "calls_busy": 0}
     made: list[tuple[str, Path, int | None, bool]] = []
@@ -340,24 +334,35 @@ def test_bench_inference_settings_loads_and_table_with_stand_in_networks(
         def __exit__(self, *exc: object) -> None:
             state["busy"] += 10
 
-    def stand_in(kind: str):
-        class Predictor:
-            precision = f"{kind} stand-in"
+    def stand_in(runtime: str):
+        class Backend:
+            precision = f"{runtime} stand-in"
 
-            def __init__(self, path, *, batch_size: int, threads=None, spin: bool = False):
-                assert batch_size == 8
-                made.append((kind, Path(path), threads, spin))
+            def __init__(self, path, kind, *, threads=None, spin=False, warm_batch=8):
+                assert kind.name == "sreg" and warm_batch == 8
+                made.append((runtime, Path(path), threads, spin))
 
-            def predict_pairs(self, occupancy, pairs):
-                busy = state["busy"] == 1
-                state["calls_busy"] += busy
-                time.sleep(0.004 if busy else 0.002)
-                return SimpleNamespace(timings={"lengths": 0.0005})
+        return Backend
 
-        return Predictor
+    class Predictor:
+        def __init__(self, backend, *, batch_size: int) -> None:
+            assert batch_size == 8
+            self.backend = backend
 
-    monkeypatch.setattr(runtime, "OnnxPredictor", stand_in("onnx"))
-    monkeypatch.setattr(runtime, "OpenVinoPredictor", stand_in("openvino"))
+        def predict_pairs(self, occupancy, pairs):
+            busy = state["busy"] == 1
+            state["calls_busy"] += busy
+            time.sleep(0.004 if busy else 0.002)
+            return SimpleNamespace(timings={})
+
+    class Lengths:
+        def lengths(self, occupancy, pairs, prediction):
+            return SimpleNamespace(seconds=0.0005)
+
+    monkeypatch.setattr(backends, "OnnxBackend", stand_in("onnx"))
+    monkeypatch.setattr(backends, "OpenVinoBackend", stand_in("openvino"))
+    monkeypatch.setattr(pairs, "NetworkPairPredictor", Predictor)
+    monkeypatch.setattr(lengths, "RegionLengths", Lengths)
     monkeypatch.setattr(inference, "_Busy", Busy)
     out = tmp_path / "i.json"
     r = sandreg(

@@ -355,6 +355,37 @@ def test_goal_messages_name_unknown_space_and_the_inflation_in_world_units() -> 
         assert "goal 0 at world (" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_goal_errors_of_validation_are_given_in_world_units(tmp_path) -> None:
+    """plan_tour validates the goals; the command line says where in the frame they came in."""
+    from sandreg.maps import OccupancyMap, save_ros_yaml
+    from sandreg.maps.occupancy import WorldFrame
+
+    grid = np.zeros((40, 60), bool)
+    grid[:, 30] = True  # two rooms: x < 2.0 m and x > 2.1 m
+    frame = WorldFrame(0.1, (-1.0, -2.0, 0.0), 40)
+    save_ros_yaml(OccupancyMap(grid, frame=frame), tmp_path / "m.yaml")
+    cases = [
+        ("0,0;0,0", "goal 1 at world (0, 0) m (pixel (10, 20)) duplicates goal 0"),
+        (
+            "0,0;2.5,0",
+            "goal 1 at world (2.5, 0) m (pixel (35, 20)) is unreachable from goal 0 at "
+            "(10, 20): they lie in different connected components of free space",
+        ),
+        (
+            "0,0;9,0",
+            "goal 1 at world (9, 0) m (pixel (100, 20)) is outside the map "
+            "(x in [0, 60), y in [0, 40))",
+        ),
+        ("0,0;2.05,0", "goal 1 at world (2.05, 0) m (pixel (30.5, 20)) is inside an obstacle"),
+        ("0,0", "need at least 2 goals, got 1"),
+    ]
+    args = ["plan", "--map", str(tmp_path / "m.yaml"), "--goals-frame", "world"]
+    for goals, message in cases:
+        r = sandreg(*args, "--goals", goals, "--planner", "oracle")
+        assert r.returncode == 2, r.stdout
+        assert r.stderr.strip() == f"sandreg plan: error: {message}"
+
+
 @pytest.mark.parametrize("suffix", [".yaml", ".map", ".npy"])
 def test_threshold_is_refused_where_it_does_not_apply(tmp_path, suffix) -> None:
     from sandreg.maps import OccupancyMap, save_ros_yaml

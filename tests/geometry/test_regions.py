@@ -33,6 +33,22 @@ def test_a_region_through_the_wall_is_joined_through_the_door() -> None:
     assert np.all(fixed >= prob)  # only adds
 
 
+def test_region_joins_only_through_free_pixels() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[:, 20] = True  # a wall with no door
+    a, b = np.array([5.5, 20.5]), np.array([35.5, 20.5])
+    straight = np.zeros((40, 40), bool)
+    straight[18:23, :] = True  # a band straight through the wall
+    assert not region_joins(occ, straight, a, b)
+    occ[2:6, 20] = False  # a door at the top; a region that goes through it joins
+    around = straight.copy()
+    around[0:23, 3:8] = True
+    around[0:6, 3:38] = True
+    around[0:23, 33:38] = True
+    assert region_joins(occ, around, a, b)
+    assert not region_joins(occ, straight, a, b)
+
+
 def test_a_joined_region_is_returned_unchanged() -> None:
     occ, a, b = _room_with_door()
     prob = np.zeros(occ.shape, np.float32)
@@ -141,38 +157,6 @@ def test_the_exact_heuristic_finds_an_equally_cheap_path() -> None:
     closed = occ.copy()
     closed[:, 55] = True  # b is cut off: the distance map prunes everything
     assert RegionPaths(closed).path(np.ones(occ.shape, bool), a, b, exact_heuristic=True) is None
-
-
-def test_grid_distances_are_dijkstras() -> None:
-    """The bucketed Dijkstra against scipy's on the same 8-neighbour graph (a maze)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    from sandreg.geometry._gridjit import grid_distances
-    from sandreg.maps.families import generate_map
-
-    occ = generate_map("maze_widths", np.random.default_rng(3), 96)
-    free = np.ascontiguousarray(~occ)
-    h, w = free.shape
-    idx = np.arange(h * w).reshape(h, w)
-    rows, cols, lens = [], [], []
-    for dr, dc, d in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, np.sqrt(2)), (1, -1, np.sqrt(2))):
-        c0, c1 = max(0, -dc), w - max(0, dc)
-        ok = free[: h - dr, c0:c1] & free[dr:, c0 + dc : c1 + dc]
-        if dr and dc:  # no corner cutting
-            ok &= free[dr:, c0:c1] & free[: h - dr, c0 + dc : c1 + dc]
-        u, v = idx[: h - dr, c0:c1][ok], idx[dr:, c0 + dc : c1 + dc][ok]
-        rows += [u, v]
-        cols += [v, u]
-        lens.append(np.full(2 * len(u), d))
-    graph = coo_matrix(
-        (np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w,) * 2
-    ).tocsr()
-    for source in np.flatnonzero(free.ravel())[[0, 500, -1]]:
-        want = dijkstra(graph, indices=int(source))
-        got = grid_distances(free, int(source))
-        assert np.array_equal(np.isfinite(got), np.isfinite(want))
-        assert np.allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=0, atol=1e-9)
 
 
 def test_an_end_point_that_is_not_free_has_no_region_path() -> None:

@@ -4,7 +4,6 @@ refused in one line (exit 2 from the command line), never loaded or shown as a t
 from __future__ import annotations
 
 import dataclasses
-import logging
 import shutil
 import zipfile
 from pathlib import Path
@@ -114,12 +113,11 @@ def test_missing_keys_and_wrong_shapes_are_one_line(tmp_path) -> None:
         load_model(tmp_path / "nostate.pt")
 
 
-def test_an_unsealed_checkpoint_of_an_older_version_loads_with_a_warning(tmp_path, caplog) -> None:
+def test_an_unsealed_checkpoint_is_refused(tmp_path) -> None:
     path = tmp_path / "old.pt"
-    torch.save(ckpt.checkpoint_doc(SRegNet(TINY)), path)  # the format before the checksum
-    with caplog.at_level(logging.WARNING, logger="sandreg"):
+    torch.save(ckpt.checkpoint_doc(SRegNet(TINY)), path)  # a plain torch.save: no seal
+    with pytest.raises(CheckpointError, match="carries no checksum"):
         load_model(path)
-    assert "carries no checksum" in caplog.text
 
 
 def test_the_shipped_weights_are_checked_against_their_digest(tmp_path, monkeypatch) -> None:

@@ -11,7 +11,7 @@ import torch
 
 from sandreg.models import load_model
 from sandreg.models.export import InnerResolution, export_onnx
-from sandreg.models.runtime import OnnxPredictor
+from sandreg.models.runtime import load_predictor
 from sandreg.scenarios import load_scenario
 
 
@@ -20,12 +20,16 @@ def model():
     return load_model()
 
 
-def _inputs(n: int = 4) -> torch.Tensor:
+def _images(n: int = 4) -> np.ndarray:
+    """``n`` drawn inputs of `complex` (uint8), as the runtimes take them."""
     from sandreg.encoding import render_input
 
     sc = load_scenario("complex")
-    imgs = [render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 1]) for k in range(n)]
-    return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)
+    return np.stack([render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 1]) for k in range(n)])
+
+
+def _inputs(n: int = 4) -> torch.Tensor:
+    return torch.from_numpy(_images(n).astype(np.float32) / 255.0)
 
 
 @pytest.mark.slow
@@ -46,14 +50,15 @@ def test_inner_resolution_rewrite_is_exact(model) -> None:
 @pytest.mark.slow
 def test_fp32_export_runs_in_onnxruntime_like_pytorch(model, tmp_path) -> None:
     path = export_onnx(tmp_path / "m.onnx", precision="fp32")
-    onnx = OnnxPredictor(path)
-    x = _inputs()
-    region, length = onnx.forward(x.numpy())
+    onnx = load_predictor("sreg", "onnx", path)
+    images = _images()
+    x = torch.from_numpy(images.astype(np.float32) / 255.0)
+    region, length = onnx.forward_uint8(images)
     with torch.no_grad():
         ref_region, ref_length = InnerResolution(model)(x)
     np.testing.assert_allclose(length, ref_length.numpy(), rtol=1e-3)  # folded batch norm
     np.testing.assert_allclose(region, ref_region[:, 0].numpy(), atol=1e-4)
-    meta = onnx.session.get_modelmeta().custom_metadata_map
+    meta = onnx.backend.meta
     assert meta["precision"] == "fp32" and meta["region_resolution"] == "128"
 
 
@@ -104,13 +109,17 @@ def small(tmp_path_factory):
     return m, path
 
 
-def _small_inputs(n: int = 4) -> torch.Tensor:
+def _small_images(n: int = 4) -> np.ndarray:
+    """``n`` drawn 64 px inputs (uint8), as the runtimes take them."""
     from sandreg.encoding import render_input
 
     occ = load_scenario("complex").map.occupied[96:160, 96:160]
     free = np.argwhere(~occ)[:, ::-1] + 0.5
-    imgs = [render_input(occ, free[7 * k], free[-1 - 5 * k]) for k in range(n)]
-    return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)
+    return np.stack([render_input(occ, free[7 * k], free[-1 - 5 * k]) for k in range(n)])
+
+
+def _small_inputs(n: int = 4) -> torch.Tensor:
+    return torch.from_numpy(_small_images(n).astype(np.float32) / 255.0)
 
 
 def test_inner_resolution_rewrite_is_exact_on_a_small_network(small) -> None:
@@ -130,13 +139,14 @@ def test_inner_resolution_rewrite_is_exact_on_a_small_network(small) -> None:
 def test_fp32_export_of_a_small_network_runs_in_onnxruntime_like_pytorch(small, tmp_path) -> None:
     m, weights = small
     path = export_onnx(tmp_path / "m.onnx", weights, precision="fp32")
-    onnx = OnnxPredictor(path, threads=1)
+    onnx = load_predictor("sreg", "onnx", path, threads=1)
     assert onnx.input_size == 64
-    x = _small_inputs()
-    region, length = onnx.forward(x.numpy())
+    images = _small_images()
+    x = torch.from_numpy(images.astype(np.float32) / 255.0)
+    region, length = onnx.forward_uint8(images)
     with torch.no_grad():
         ref_region, ref_length = InnerResolution(m)(x)
     np.testing.assert_allclose(length, ref_length.numpy(), rtol=1e-3)  # folded batch norm
     np.testing.assert_allclose(region, ref_region[:, 0].numpy(), atol=1e-4)
-    meta = onnx.session.get_modelmeta().custom_metadata_map
+    meta = onnx.backend.meta
     assert meta["precision"] == "fp32" and meta["region_resolution"] == "32"

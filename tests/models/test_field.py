@@ -18,6 +18,9 @@ from sandreg.geometry.regions import region_joins
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.models.field import FIELD_FLOOR, FieldConfig, FieldNet, FieldOutput, field_loss
 from sandreg.models.field_pairs import FieldPairPredictor
+from sandreg.models.kinds import get_kind
+from sandreg.models.runtime import load_predictor
+from sandreg.planners.lengths import RegionLengths
 from sandreg.scenarios import load_scenario
 
 TINY = FieldConfig(encoder_channels=(4, 8, 8, 8, 8))
@@ -77,11 +80,20 @@ def _exact_field(occ: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return _EXACT[key].copy()
 
 
+class _NoNetwork:
+    """What a field predictor asks of its backend, for predictors that bring their own
+    fields (no network runs)."""
+
+    name = "exact"
+    input_size = 256
+    precision = "exact"
+
+
 class ExactFields(FieldPairPredictor):
     """The pair predictor over the oracle's exact fields in place of a network."""
 
     def __init__(self, **kw: object) -> None:
-        super().__init__(256, **kw)  # type: ignore[arg-type]
+        super().__init__(_NoNetwork(), **kw)  # type: ignore[arg-type]
         self.calls = 0
 
     def _fields(self, maps, goals):  # type: ignore[no-untyped-def]
@@ -116,7 +128,7 @@ def _exact_fields_check(scenario: str, n_goals: int) -> None:
     ia, ib = np.triu_indices(len(goals), 1)
     pairs = np.stack([goals[ia], goals[ib]], axis=1)
     exact = shortest_paths(sc.map.occupied, goals)
-    pred = ExactFields(lengths="regression").predict_pairs(sc.map, pairs)
+    pred = ExactFields().predict_pairs(sc.map, pairs)
     assert pred.passes == len(goals)
     want = exact.lengths[ia, ib]
     np.testing.assert_allclose(pred.lengths, want, rtol=0.01, atol=1.5)
@@ -129,11 +141,11 @@ def _exact_fields_check(scenario: str, n_goals: int) -> None:
         on = (path[:-1] + t * (path[1:] - path[:-1])).reshape(-1, 2).astype(int)
         free = ~sc.map.occupied[on[:, 1], on[:, 0]]  # a path along a wall touches its pixels
         assert region[on[free, 1], on[free, 0]].all()
-    # region lengths: real paths kept to the bands, never below the exact length
-    byregion = ExactFields().predict_pairs(sc.map, pairs)
-    assert byregion.from_region is not None and byregion.from_region.all()
+    # region lengths (the planner's): real paths kept to the bands, never below the exact
+    byregion = RegionLengths().lengths(sc.map, pairs, ExactFields().predict_pairs(sc.map, pairs))
+    assert byregion.measured is not None and byregion.measured.all()
     assert (byregion.lengths >= want - 1e-6).all()
-    np.testing.assert_allclose(byregion.lengths, want, rtol=0.03)  # see models.pairs
+    np.testing.assert_allclose(byregion.lengths, want, rtol=0.03)  # see planners.lengths
 
 
 def test_the_predictor_draws_what_training_drew() -> None:
@@ -142,7 +154,7 @@ def test_the_predictor_draws_what_training_drew() -> None:
 
     class Capture(FieldPairPredictor):
         def __init__(self) -> None:
-            super().__init__(256, batch_size=3)
+            super().__init__(_NoNetwork(), batch_size=3)
             self.seen: list[np.ndarray] = []
 
         def forward_fields(self, x):  # type: ignore[no-untyped-def]
@@ -195,8 +207,8 @@ def test_a_band_cut_by_bad_fields_is_raised_until_it_joins() -> None:
     door, holds the exact path, and is no wider where the fixed band already joins."""
     occ, pairs = _wall_with_door()
     om = OccupancyMap(occ)
-    fixed = BlockedFields(join=False, lengths="regression").predict_pairs(om, pairs)
-    joined = BlockedFields(lengths="regression").predict_pairs(om, pairs)
+    fixed = BlockedFields(join=False).predict_pairs(om, pairs)
+    joined = BlockedFields().predict_pairs(om, pairs)
     cut, band = fixed.regions[0] >= 0.5, joined.regions[0] >= 0.5
     assert not region_joins(occ, cut, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
     assert region_joins(occ, band, pairs[0, 0], pairs[0, 1], GOAL_RADIUS_PX)
@@ -245,12 +257,10 @@ def test_predict_samples_reads_two_fields_per_sample() -> None:
 def test_the_shipped_field_network_reads_lengths_off_its_fields() -> None:
     """Its fields' own lengths on `complex`'s 66 pairs are near the exact ones (median
     6.6%, within 15%; an untrained network is off by 30%), from 12 passes."""
-    from sandreg.models.runtime import OpenVinoFieldPredictor
-
     sc = load_scenario("complex")
     ia, ib = np.triu_indices(len(sc.goals), 1)
     pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
-    pred = OpenVinoFieldPredictor(lengths="field").predict_pairs(sc.map, pairs)
+    pred = load_predictor("field", "openvino").predict_pairs(sc.map, pairs)
     exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
     assert pred.passes == len(sc.goals)
     assert np.median(np.abs(pred.lengths - exact) / exact) < 0.15
@@ -258,9 +268,9 @@ def test_the_shipped_field_network_reads_lengths_off_its_fields() -> None:
 
 def test_openvino_runs_the_exported_field_network_as_torch_does(tmp_path) -> None:
     """The exported graph (f32 in OpenVINO) gives torch's fields at the inner resolution."""
+    from sandreg.models.backends import WeightsError, shipped_path
     from sandreg.models.checkpoint import save_checkpoint
     from sandreg.models.export import FieldInner, export_onnx
-    from sandreg.models.runtime import OpenVinoFieldPredictor, WeightsError
 
     torch.manual_seed(0)
     m = FieldNet(TINY)
@@ -271,7 +281,7 @@ def test_openvino_runs_the_exported_field_network_as_torch_does(tmp_path) -> Non
     onnx_path = export_onnx(tmp_path / "f.onnx", tmp_path / "f.pt", precision="fp32")
     with pytest.raises(ValueError, match="fp32 only"):
         export_onnx(tmp_path / "g.onnx", tmp_path / "f.pt", precision="int8")
-    p = OpenVinoFieldPredictor(onnx_path, precision="f32")
+    p = load_predictor("field", "openvino", onnx_path, precision="f32")
     occ = np.zeros((256, 256), bool)
     occ[100:140, 50:200] = True
     x = np.stack([render_field_input(occ, np.array([30.5, 30.5]))] * 2)
@@ -281,9 +291,7 @@ def test_openvino_runs_the_exported_field_network_as_torch_does(tmp_path) -> Non
     assert got.shape == (2, 128, 128)
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)
     # an S&Reg file is not a field network, and the other way round
-    from sandreg.models.runtime import OpenVinoPredictor, shipped_onnx_path
-
     with pytest.raises(WeightsError, match="not a sandreg distance-field model"):
-        OpenVinoFieldPredictor(shipped_onnx_path("openvino"))
+        load_predictor("field", "openvino", shipped_path(get_kind("sreg"), "openvino"))
     with pytest.raises(WeightsError, match="not a sandreg S&Reg model"):
-        OpenVinoPredictor(onnx_path)
+        load_predictor("sreg", "openvino", onnx_path)

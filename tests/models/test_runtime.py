@@ -16,19 +16,35 @@ import pytest
 from sandreg.encoding import render_input
 from sandreg.errors import OptionError
 from sandreg.maps import OccupancyMap
-from sandreg.models.pairs import PairRenderer, at_least_straight
-from sandreg.models.runtime import (
-    OnnxPredictor,
-    OpenVinoPredictor,
+from sandreg.models.backends import (
+    OpenVinoBackend,
     ThreadPolicy,
+    TorchBackend,
     WeightsError,
-    load_predictor,
     openvino_has_bf16,
-    resolve_runtime,
-    shipped_onnx_path,
+    shipped_path,
 )
+from sandreg.models.kinds import get_kind
+from sandreg.models.pairs import NetworkPairPredictor, PairRenderer, at_least_straight
+from sandreg.models.runtime import load_predictor, resolve_runtime
+from sandreg.planners.lengths import PairLengths, RegionLengths
 from sandreg.prediction import PairPredictor
 from sandreg.scenarios import load_scenario
+
+SREG = get_kind("sreg")
+
+
+def _region(predictor: NetworkPairPredictor, occ: OccupancyMap, pairs: np.ndarray) -> PairLengths:
+    """The lengths the planner orders the goals on by default: real paths kept to the
+    regions ``predictor`` predicts (:class:`~sandreg.planners.lengths.RegionLengths`)."""
+    return RegionLengths().lengths(occ, pairs, predictor.predict_pairs(occ, pairs))
+
+
+def _onnx_floats(predictor: NetworkPairPredictor, xf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Regions ``(B, R, R)`` and normalised lengths of ONNX Runtime's graph fed the float
+    inputs ``xf`` itself (its float entry point)."""
+    region, length = predictor.backend.session.run(["region", "length"], {"image": xf})
+    return region[:, 0], length
 
 
 def test_incremental_rendering_is_byte_identical(rng) -> None:
@@ -43,17 +59,17 @@ def test_incremental_rendering_is_byte_identical(rng) -> None:
 
 @pytest.fixture(scope="module")
 def torch_predictor():
-    from sandreg.models import load_model
-    from sandreg.models.inference import Predictor
+    from sandreg.models import load_model, shipped_weights_path
 
-    return Predictor(load_model(), precision="fp32", batch_size=8, lengths="regression")
+    backend = TorchBackend(shipped_weights_path(), SREG, precision="fp32", model=load_model())
+    return NetworkPairPredictor(backend, batch_size=8)
 
 
 @pytest.mark.slow
 def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> None:
-    onnx = OnnxPredictor(lengths="regression")  # the network's own outputs, int8 vs fp32
-    pt = shipped_onnx_path().parent / "sreg-compact.pt"
-    meta = onnx.session.get_modelmeta().custom_metadata_map
+    onnx = load_predictor("sreg", "onnx")  # the network's own outputs, int8 vs fp32
+    pt = shipped_path(SREG, "onnx").parent / "sreg-compact.pt"
+    meta = onnx.backend.session.get_modelmeta().custom_metadata_map
     assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
     sc = load_scenario("complex")
     pairs = np.stack([sc.goals[:6], sc.goals[6:12]], axis=1)
@@ -70,8 +86,8 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights(torch_predictor) -> No
         assert ((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() >= 0.97
     rel = np.abs(a.lengths - b.lengths) / b.lengths
     assert np.median(rel) < 0.02 and rel.max() < 0.10
-    used = OnnxPredictor().predict_pairs(sc.map, pairs).lengths
-    exact = torch_predictor.using("region").predict_pairs(sc.map, pairs).lengths
+    used = RegionLengths().lengths(sc.map, pairs, a).lengths
+    exact = RegionLengths().lengths(sc.map, pairs, b).lengths
     np.testing.assert_allclose(used, exact, rtol=1e-3)
     assert isinstance(onnx, PairPredictor) and isinstance(torch_predictor, PairPredictor)
 
@@ -87,12 +103,12 @@ def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
     """The float file OpenVINO runs is ``export-onnx --precision fp32`` of the shipped .pt:
     same source hash, and in f32 it computes what ONNX Runtime computes on it (which
     test_export checks against PyTorch), through OpenVINO's own uint8 input scaling."""
-    path = shipped_onnx_path("openvino")
+    path = shipped_path(SREG, "openvino")
     pt = path.parent / "sreg-compact.pt"
-    ov = OpenVinoPredictor(precision="f32", lengths="regression")
-    assert ov.path == path and ov.meta["precision"] == "fp32"
-    assert ov.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
-    ort = OnnxPredictor(path)
+    ov = load_predictor("sreg", "openvino", precision="f32")
+    assert ov.backend.path == path and ov.backend.meta["precision"] == "fp32"
+    assert ov.backend.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    ort = load_predictor("sreg", "onnx", path)
     sc = load_scenario("complex")
     x = np.stack([render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 5]) for k in range(6)])
     r_ov, l_ov = ov.forward_uint8(x)
@@ -100,12 +116,11 @@ def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported() -> None:
     assert r_ov.shape == r_ort.shape == (6, 128, 128)
     np.testing.assert_allclose(l_ov, l_ort, rtol=1e-4)
     np.testing.assert_allclose(r_ov, r_ort, atol=1e-4)
-    # the float entry point agrees with ONNX Runtime's float entry point on the same inputs
+    # OpenVINO's uint8 scaling agrees with ONNX Runtime's float entry point fed x / 255
     xf = x.astype(np.float32) / np.float32(255.0)
-    r_f, l_f = ov.forward(xf)
-    r_g, l_g = ort.forward(xf)
-    np.testing.assert_allclose(l_f, l_g, rtol=1e-4)
-    np.testing.assert_allclose(r_f, r_g, atol=1e-4)
+    r_g, l_g = _onnx_floats(ort, xf)
+    np.testing.assert_allclose(l_ov, l_g, rtol=1e-4)
+    np.testing.assert_allclose(r_ov, r_g, atol=1e-4)
 
 
 @pytest.mark.slow
@@ -114,8 +129,8 @@ def test_openvino_bf16_matches_the_shipped_pytorch_weights(torch_predictor) -> N
     """bf16 on the float graph against fp32 PyTorch: the network's own outputs (regression
     lengths within 1% median, 5% each; regions at 0.5 agree on 98% of pixels), and the
     planner's region lengths within 0.5% of the int8 runtime's."""
-    ov = OpenVinoPredictor(lengths="regression")
-    assert ov.precision.startswith("openvino bf16")
+    ov = load_predictor("sreg", "openvino")
+    assert ov.backend.precision.startswith("openvino bf16")
     occ, pairs = _complex_pairs()
     a = ov.predict_pairs(occ, pairs)
     b = torch_predictor.predict_pairs(occ, pairs)
@@ -123,8 +138,8 @@ def test_openvino_bf16_matches_the_shipped_pytorch_weights(torch_predictor) -> N
     assert np.median(rel) < 0.01 and rel.max() < 0.05
     agree = [((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() for k in range(len(pairs))]
     assert min(agree) >= 0.98
-    ov_region = ov.using("region").predict_pairs(occ, pairs)
-    int8_region = OnnxPredictor().predict_pairs(occ, pairs)
+    ov_region = RegionLengths().lengths(occ, pairs, a)
+    int8_region = _region(load_predictor("sreg", "onnx"), occ, pairs)
     rel = np.abs(ov_region.lengths - int8_region.lengths) / int8_region.lengths
     assert np.median(rel) < 1e-3 and rel.max() < 0.05
     assert isinstance(ov, PairPredictor)
@@ -168,7 +183,7 @@ def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs() -> N
     import os
 
     occ, pairs = _complex_pairs()
-    auto = OpenVinoPredictor(lengths="regression")
+    auto = load_predictor("sreg", "openvino").backend
     counts = [n for n, _ in auto.graph.policy.requests]
     cores = len(os.sched_getaffinity(0))
     assert counts == ([cores, 1] if cores > 1 else [1])
@@ -181,15 +196,16 @@ def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs() -> N
     learned = list(auto.graph.policy.per_item)
     part = auto.graph.infer(x[:3])
     assert part["region"].shape[0] == 3 and auto.graph.policy.per_item == learned
-    assert OpenVinoPredictor(threads=2).graph.policy.requests[0][0] == 2
-    assert len(OpenVinoPredictor(threads=2).graph.policy.requests) == 1
+    two = OpenVinoBackend(shipped_path(SREG, "openvino"), SREG, threads=2).graph.policy
+    assert two.requests[0][0] == 2
+    assert len(load_predictor("sreg", "openvino", threads=2).backend.graph.policy.requests) == 1
 
 
 @pytest.mark.slow
 def test_openvino_batches_of_any_size_agree(rng) -> None:
     """One compiled model takes any batch size: a pair alone gets what it gets in a batch."""
     occ, pairs = _complex_pairs()
-    ov = OpenVinoPredictor(batch_size=5, precision="f32", lengths="regression")
+    ov = load_predictor("sreg", "openvino", batch_size=5, precision="f32")
     full = ov.predict_pairs(occ, pairs[:13])
     for k in (0, 7, 12):
         alone = ov.predict_pairs(occ, pairs[k : k + 1])
@@ -201,12 +217,14 @@ def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"not an onnx file")
     with pytest.raises(WeightsError, match="cannot load") as err:
-        OpenVinoPredictor(bad)
+        load_predictor("sreg", "openvino", bad)
     assert "\n" not in str(err.value)  # OpenVINO's own message spans lines
     with pytest.raises(WeightsError, match="not found"):
-        OpenVinoPredictor(tmp_path / "missing.onnx")
+        load_predictor("sreg", "openvino", tmp_path / "missing.onnx")
     with pytest.raises(OptionError, match="precision"):
-        OpenVinoPredictor(precision="int4")
+        load_predictor("sreg", "openvino", precision="int4")
+    with pytest.raises(OptionError, match="precision"):
+        OpenVinoBackend(shipped_path(SREG, "openvino"), SREG, precision="int4")
     import onnx
     from onnx import TensorProto, helper
 
@@ -216,7 +234,7 @@ def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
     foreign = tmp_path / "foreign.onnx"
     onnx.save(helper.make_model(graph), str(foreign))
     with pytest.raises(WeightsError, match="not a sandreg S&Reg model"):
-        OpenVinoPredictor(foreign)
+        load_predictor("sreg", "openvino", foreign)
     # our metadata on a graph without the outputs: a clear error, not OpenVINO's
     model = helper.make_model(graph)
     for key, value in (("model_name", "sreg"), ("config", '{"input_size": 256}')):
@@ -224,15 +242,15 @@ def test_openvino_refuses_files_that_are_not_ours(tmp_path) -> None:
         entry.key, entry.value = key, value
     onnx.save(model, str(foreign))
     with pytest.raises(WeightsError, match="region, length graph") as err:
-        OpenVinoPredictor(foreign)
+        load_predictor("sreg", "openvino", foreign)
     assert "\n" not in str(err.value)
     model.metadata_props[1].value = "{not json"
     onnx.save(model, str(foreign))
     with pytest.raises(WeightsError, match="damaged model config"):
-        OpenVinoPredictor(foreign)
+        load_predictor("sreg", "openvino", foreign)
 
 
-def test_predictions_come_back_in_the_map_frame() -> None:
+def test_predictions_come_back_in_the_map_frame(onnx_int8) -> None:
     """A 600x400 map: regions on its grid, lengths in its pixels (the network sees 256 px)."""
     from sandreg.geometry.oracle import shortest_path
 
@@ -241,17 +259,17 @@ def test_predictions_come_back_in_the_map_frame() -> None:
     pairs = np.array([[[20.5, 20.5], [700.5, 420.5]]])
     exact, _ = shortest_path(big.occupied, pairs[0, 0], pairs[0, 1])
     straight = float(np.hypot(*(pairs[0, 1] - pairs[0, 0])))
-    for lengths in ("region", "regression"):
-        pred = OnnxPredictor(lengths=lengths).predict_pairs(big, pairs)
+    pred = onnx_int8.predict_pairs(big, pairs)  # the network's own lengths
+    region = RegionLengths().lengths(big, pairs, pred)  # the planner's
+    for lengths in (region.lengths, pred.lengths):
         assert pred.regions[0].shape == big.shape
-        assert pred.lengths.shape == (1,)
-        assert 0.8 * straight < pred.lengths[0] < 2.0 * straight
+        assert lengths.shape == (1,)
+        assert 0.8 * straight < lengths[0] < 2.0 * straight
     # the region length is a real path's in the network frame, brought back to map pixels
-    assert set(pred.timings) == {"render", "inference"} and pred.from_region is None
-    pred = OnnxPredictor().predict_pairs(big, pairs)
-    assert set(pred.timings) == {"render", "inference", "lengths"}
-    assert pred.from_region is not None and pred.from_region.tolist() == [True]
-    assert pred.lengths[0] == pytest.approx(exact, rel=0.03)
+    assert set(pred.timings) == {"render", "inference"}
+    assert region.seconds > 0
+    assert region.measured is not None and region.measured.tolist() == [True]
+    assert region.lengths[0] == pytest.approx(exact, rel=0.03)
 
 
 @pytest.mark.slow
@@ -266,8 +284,10 @@ def test_no_predicted_length_is_shorter_than_the_straight_line(rng) -> None:
     sc = load_scenario("complex")
     ia, ib = np.triu_indices(len(sc.goals), 1)
     pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
-    pred = OnnxPredictor().predict_pairs(sc.map, pairs)
-    assert np.all(pred.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
+    pred = load_predictor("sreg", "onnx").predict_pairs(sc.map, pairs)
+    region = RegionLengths().lengths(sc.map, pairs, pred)
+    for lengths in (region.lengths, pred.lengths):
+        assert np.all(lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
 
 
 @pytest.mark.slow
@@ -317,9 +337,11 @@ def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
     ia, ib = np.triu_indices(len(sc.goals), 1)
     pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
     exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
-    region = OnnxPredictor().predict_pairs(sc.map, pairs)
-    regression = OnnxPredictor(lengths="regression").predict_pairs(sc.map, pairs)
-    assert region.from_region is not None and region.from_region.all()
+    onnx = load_predictor("sreg", "onnx")
+    measured = onnx.predict_pairs(sc.map, pairs)
+    region = RegionLengths().lengths(sc.map, pairs, measured)
+    regression = onnx.predict_pairs(sc.map, pairs)
+    assert region.measured is not None and region.measured.all()
     rel = (region.lengths - exact) / exact
     assert rel.min() >= -1e-9  # a real path is never shorter than the shortest
     assert np.median(rel) < 0.005 and rel.max() < 0.05
@@ -327,7 +349,7 @@ def test_region_lengths_are_real_paths_close_to_the_exact_ones() -> None:
     assert np.median(rel_regression) > 4 * np.median(rel)
     # the regions (and so the planner's sampling) do not depend on where lengths come from
     for k in (0, 17, 65):
-        assert np.array_equal(region.regions[k], regression.regions[k])
+        assert np.array_equal(measured.regions[k], regression.regions[k])
 
 
 @pytest.mark.slow
@@ -335,7 +357,7 @@ def test_region_lengths_on_threads_equal_one_threads(monkeypatch) -> None:
     """The goals' groups of pairs measured on two threads give one thread's lengths, bit for
     bit, in the pairs' order (random regions: some hold the path, some cut it)."""
     import sandreg.geometry.oracle as oracle
-    from sandreg.models.pairs import region_lengths
+    from sandreg.planners.lengths import region_lengths
 
     sc = load_scenario("complex-24")
     occ = sc.map.occupied
@@ -362,7 +384,7 @@ def test_region_lengths_on_threads_equal_one_threads(monkeypatch) -> None:
         pytest.param("complex-crop-120x200", id="smaller-non-square"),
     ],
 )
-def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
+def test_region_lengths_are_measured_on_the_maps_own_grid(name, onnx_int8) -> None:
     """Maps the network sees resized: the lengths are real paths on the map itself (never
     below the exact length), not on the resized view, whose pooling closes thin gaps."""
     from sandreg.geometry.oracle import shortest_paths
@@ -380,13 +402,13 @@ def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
     joined = np.isfinite(exact_all[ia, ib])
     pairs = np.stack([goals[ia], goals[ib]], axis=1)[joined]
     exact = exact_all[ia, ib][joined]
-    pred = OnnxPredictor().predict_pairs(OccupancyMap(occ), pairs)
-    assert pred.from_region is not None and pred.from_region.all()
+    pred = _region(onnx_int8, OccupancyMap(occ), pairs)
+    assert pred.measured is not None and pred.measured.all()
     rel = pred.lengths / exact - 1
     assert rel.min() >= -1e-9 and np.median(rel) < 0.01
     # each pair alone gets the length it gets among the others
     for k in (0, len(pairs) - 1):
-        alone = OnnxPredictor().predict_pairs(OccupancyMap(occ), pairs[k : k + 1])
+        alone = _region(onnx_int8, OccupancyMap(occ), pairs[k : k + 1])
         assert alone.lengths[0] == pred.lengths[k]
 
 
@@ -394,15 +416,16 @@ def test_region_lengths_are_measured_on_the_maps_own_grid(name) -> None:
 
 
 @pytest.fixture(scope="module")
-def onnx_int8() -> OnnxPredictor:
-    """The shipped int8 file in ONNX Runtime (region lengths; ``.using`` for the others)."""
-    return OnnxPredictor()
+def onnx_int8() -> NetworkPairPredictor:
+    """The shipped int8 file in ONNX Runtime (the network's lengths; :func:`_region` for the
+    planner's)."""
+    return load_predictor("sreg", "onnx")
 
 
 @pytest.fixture(scope="module")
-def ov_f32() -> OpenVinoPredictor:
+def ov_f32() -> NetworkPairPredictor:
     """The shipped float file in OpenVINO, f32, batches of 2, one thread count."""
-    return OpenVinoPredictor(precision="f32", batch_size=2, threads=1, lengths="regression")
+    return load_predictor("sreg", "openvino", precision="f32", batch_size=2, threads=1)
 
 
 def _some_pairs(step: int, name: str = "complex") -> tuple[OccupancyMap, np.ndarray]:
@@ -419,7 +442,7 @@ def torch_few(torch_predictor):
     occ, pairs = _some_pairs(17)
     assert len(pairs) == 4
     regression = torch_predictor.predict_pairs(occ, pairs)
-    region = torch_predictor.using("region").predict_pairs(occ, pairs)
+    region = RegionLengths().lengths(occ, pairs, regression)
     return occ, pairs, regression, region
 
 
@@ -427,17 +450,17 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights_on_a_few_pairs(
     torch_predictor, torch_few, onnx_int8
 ) -> None:
     """test_shipped_onnx_matches_the_shipped_pytorch_weights's bounds, on 4 pairs."""
-    pt = shipped_onnx_path().parent / "sreg-compact.pt"
-    meta = onnx_int8.session.get_modelmeta().custom_metadata_map
+    pt = shipped_path(SREG, "onnx").parent / "sreg-compact.pt"
+    meta = onnx_int8.backend.session.get_modelmeta().custom_metadata_map
     assert meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
     assert meta["precision"] == "int8"
     occ, pairs, b, b_region = torch_few
-    a = onnx_int8.using("regression").predict_pairs(occ, pairs)
+    a = onnx_int8.predict_pairs(occ, pairs)
     for k in range(len(pairs)):
         assert ((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() >= 0.97
     rel = np.abs(a.lengths - b.lengths) / b.lengths
     assert np.median(rel) < 0.02 and rel.max() < 0.10
-    used = onnx_int8.predict_pairs(occ, pairs).lengths
+    used = RegionLengths().lengths(occ, pairs, a).lengths
     np.testing.assert_allclose(used, b_region.lengths, rtol=1e-3)
     assert isinstance(onnx_int8, PairPredictor) and isinstance(torch_predictor, PairPredictor)
 
@@ -445,11 +468,11 @@ def test_shipped_onnx_matches_the_shipped_pytorch_weights_on_a_few_pairs(
 def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported_on_two_inputs(
     ov_f32,
 ) -> None:
-    path = shipped_onnx_path("openvino")
+    path = shipped_path(SREG, "openvino")
     pt = path.parent / "sreg-compact.pt"
-    assert ov_f32.path == path and ov_f32.meta["precision"] == "fp32"
-    assert ov_f32.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
-    ort = OnnxPredictor(path, threads=1)
+    assert ov_f32.backend.path == path and ov_f32.backend.meta["precision"] == "fp32"
+    assert ov_f32.backend.meta["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+    ort = load_predictor("sreg", "onnx", path, threads=1)
     sc = load_scenario("complex")
     x = np.stack([render_input(sc.map.occupied, sc.goals[k], sc.goals[k + 5]) for k in (0, 4)])
     r_ov, l_ov = ov_f32.forward_uint8(x)
@@ -457,11 +480,10 @@ def test_shipped_float_onnx_is_the_shipped_pytorch_weights_exported_on_two_input
     assert r_ov.shape == r_ort.shape == (2, 128, 128)
     np.testing.assert_allclose(l_ov, l_ort, rtol=1e-4)
     np.testing.assert_allclose(r_ov, r_ort, atol=1e-4)
-    xf = x.astype(np.float32) / np.float32(255.0)
-    r_f, l_f = ov_f32.forward(xf)
-    r_g, l_g = ort.forward(xf)
-    np.testing.assert_allclose(l_f, l_g, rtol=1e-4)
-    np.testing.assert_allclose(r_f, r_g, atol=1e-4)
+    xf = x.astype(np.float32) / np.float32(255.0)  # and ONNX Runtime's float entry point
+    r_g, l_g = _onnx_floats(ort, xf)
+    np.testing.assert_allclose(l_ov, l_g, rtol=1e-4)
+    np.testing.assert_allclose(r_ov, r_g, atol=1e-4)
 
 
 def test_openvino_batches_of_any_size_agree_on_a_few_pairs(ov_f32) -> None:
@@ -474,9 +496,9 @@ def test_openvino_batches_of_any_size_agree_on_a_few_pairs(ov_f32) -> None:
 
 
 @pytest.fixture(scope="module")
-def ov_auto() -> OpenVinoPredictor:
+def ov_auto() -> NetworkPairPredictor:
     """What planning runs: the float file at the CPU's precision, a copy per thread count."""
-    return OpenVinoPredictor(lengths="regression")
+    return load_predictor("sreg", "openvino")
 
 
 def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs_small(
@@ -485,21 +507,22 @@ def test_openvino_threads_auto_compiles_both_counts_with_the_same_outputs_small(
     import os
 
     occ, pairs = _complex_pairs()
-    counts = [n for n, _ in ov_auto.graph.policy.requests]
+    graph = ov_auto.backend.graph
+    counts = [n for n, _ in graph.policy.requests]
     cores = len(os.sched_getaffinity(0))
     assert counts == ([cores, 1] if cores > 1 else [1])
     x = np.stack([PairRenderer(occ.occupied).render(a, b) for a, b in pairs[:2]])
-    got = [ov_auto.graph.policy.requests[i][1].infer({"image": x}) for i in range(len(counts))]
+    got = [graph.policy.requests[i][1].infer({"image": x}) for i in range(len(counts))]
     for other in got[1:]:
         assert np.array_equal(other["region"], got[0]["region"])
         assert np.array_equal(other["length"], got[0]["length"])
-    learned = list(ov_auto.graph.policy.per_item)
-    part = ov_auto.graph.infer(x[:1])
-    assert part["region"].shape[0] == 1 and ov_auto.graph.policy.per_item == learned
+    learned = list(graph.policy.per_item)
+    part = graph.infer(x[:1])
+    assert part["region"].shape[0] == 1 and graph.policy.per_item == learned
 
 
 def test_openvino_threads_given_compiles_one_copy(ov_f32) -> None:
-    assert [n for n, _ in ov_f32.graph.policy.requests] == [1]
+    assert [n for n, _ in ov_f32.backend.graph.policy.requests] == [1]
 
 
 @pytest.mark.skipif(not openvino_has_bf16(), reason="this CPU has no bfloat16")
@@ -507,15 +530,15 @@ def test_openvino_bf16_matches_the_shipped_pytorch_weights_on_a_few_pairs(
     torch_few, ov_auto, onnx_int8
 ) -> None:
     """test_openvino_bf16_matches_the_shipped_pytorch_weights's bounds, on 4 pairs."""
-    assert ov_auto.precision.startswith("openvino bf16")
+    assert ov_auto.backend.precision.startswith("openvino bf16")
     occ, pairs, b, _ = torch_few
     a = ov_auto.predict_pairs(occ, pairs)
     rel = np.abs(a.lengths - b.lengths) / b.lengths
     assert np.median(rel) < 0.01 and rel.max() < 0.05
     agree = [((a.regions[k] >= 0.5) == (b.regions[k] >= 0.5)).mean() for k in range(len(pairs))]
     assert min(agree) >= 0.98
-    ov_region = ov_auto.using("region").predict_pairs(occ, pairs)
-    int8_region = onnx_int8.predict_pairs(occ, pairs)
+    ov_region = RegionLengths().lengths(occ, pairs, a)
+    int8_region = _region(onnx_int8, occ, pairs)
     rel = np.abs(ov_region.lengths - int8_region.lengths) / int8_region.lengths
     assert np.median(rel) < 1e-3 and rel.max() < 0.05
     assert isinstance(ov_auto, PairPredictor)
@@ -533,16 +556,17 @@ def test_region_lengths_on_a_few_pairs_are_real_paths_close_to_the_exact_ones(
     ia, ib = ia[::5], ib[::5]
     pairs = np.stack([sc.goals[ia], sc.goals[ib]], axis=1)
     exact = shortest_paths(sc.map.occupied, sc.goals).lengths[ia, ib]
-    region = onnx_int8.predict_pairs(sc.map, pairs)
-    regression = onnx_int8.using("regression").predict_pairs(sc.map, pairs)
-    assert region.from_region is not None and region.from_region.all()
+    measured = onnx_int8.predict_pairs(sc.map, pairs)
+    region = RegionLengths().lengths(sc.map, pairs, measured)
+    regression = onnx_int8.predict_pairs(sc.map, pairs)
+    assert region.measured is not None and region.measured.all()
     rel = (region.lengths - exact) / exact
     assert rel.min() >= -1e-9  # a real path is never shorter than the shortest
     assert np.median(rel) < 0.005 and rel.max() < 0.05
     rel_regression = np.abs(regression.lengths - exact) / exact
     assert np.median(rel_regression) > 4 * np.median(rel)
     for k in (0, 7, 13):
-        assert np.array_equal(region.regions[k], regression.regions[k])
+        assert np.array_equal(measured.regions[k], regression.regions[k])
     # and never below the straight line
     assert np.all(region.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)
 
@@ -551,7 +575,7 @@ def test_region_lengths_on_threads_equal_one_threads_on_a_few_pairs(monkeypatch)
     """test_region_lengths_on_threads_equal_one_threads on every 9th pair of complex-24
     (31 pairs in 10 goals' groups)."""
     import sandreg.geometry.oracle as oracle
-    from sandreg.models.pairs import region_lengths
+    from sandreg.planners.lengths import region_lengths
 
     occ, pairs = _some_pairs(9, "complex-24")
     occ = occ.occupied
@@ -679,5 +703,5 @@ def test_no_predicted_length_is_shorter_than_the_straight_line_on_a_few_pairs(
     # through the real predictor: the network's own lengths (the region lengths, real
     # paths: test_region_lengths_on_a_few_pairs_are_real_paths_close_to_the_exact_ones)
     occ, pairs = _some_pairs(11)
-    pred = onnx_int8.using("regression").predict_pairs(occ, pairs)
+    pred = onnx_int8.predict_pairs(occ, pairs)
     assert np.all(pred.lengths >= np.hypot(*(pairs[:, 1] - pairs[:, 0]).T) - 1e-9)

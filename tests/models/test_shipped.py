@@ -37,11 +37,14 @@ def test_shipped_weights_estimate_lengths(cemp_root) -> None:
     """A quick honest check on 40 CEMP TEST/SEEN cases against the exact lengths."""
     from sandreg.data.cemp import CempSplit
     from sandreg.evaluation import evaluate_samples
-    from sandreg.models.inference import Predictor
+    from sandreg.models.backends import TorchBackend
+    from sandreg.models.kinds import get_kind
+    from sandreg.models.pairs import NetworkPairPredictor
 
     split = CempSplit(cemp_root / "TEST" / "SEEN")
     samples = [split.sample(c) for c in split.cases[::30]]
-    ev = evaluate_samples(Predictor(load_model()), samples)
+    backend = TorchBackend(shipped_weights_path(), get_kind("sreg"), model=load_model())
+    ev = evaluate_samples(NetworkPairPredictor(backend, batch_size=32), samples)
     m = ev.metrics()
     assert m["median_rel_error"] < 0.10
     assert m["mse"] < m["mse_euclidean"]

@@ -62,10 +62,10 @@ def test_oracle_on_scenarios_is_optimal_and_free(name) -> None:
 def test_unreachable_and_bad_goals() -> None:
     sc = load_scenario("simple")
     with pytest.raises(GoalError, match="goal 1"):
-        plan_tour(sc.map, [sc.goals[0], [-5.0, 3.0]])
+        plan_tour(sc.map, [sc.goals[0], [-5.0, 3.0]], "oracle")
     grid = np.zeros((10, 10), bool)
     grid[:, 5] = True
     from sandreg.maps import OccupancyMap
 
     with pytest.raises(GoalError, match="unreachable"):
-        plan_tour(OccupancyMap(grid), [[1.5, 1.5], [8.5, 8.5]])
+        plan_tour(OccupancyMap(grid), [[1.5, 1.5], [8.5, 8.5]], "oracle")

@@ -64,6 +64,35 @@ class TestContract:
         )
         assert not r.success and "within 50 samples" in r.reason
 
+    def test_a_free_straight_line_needs_no_samples(self, name) -> None:
+        a, b = (5.5, 5.5), (20.5, 9.5)
+        assert SIMPLE.map.segment_free(a, b)
+        r = get_single_planner(name).plan(SIMPLE.map, a, b, rng=np.random.default_rng(0))
+        assert r.success and r.samples == 0 and r.nodes == 1 and r.reason == ""
+        np.testing.assert_array_equal(r.path, [a, b])
+        assert r.first_solution_samples == 0 and r.first_solution_cost == r.cost
+        assert r.first_solution_time_s == 0.0
+
+    def test_every_outcome_reports_its_tree(self, name) -> None:
+        """Found, not found within the budget, unreachable, straight: one shape of result."""
+        g = np.zeros((50, 50), bool)
+        g[:, 25] = True
+        split = OccupancyMap(g)
+        queries = [
+            (SIMPLE.map, *QUERY, 3000),
+            (SIMPLE.map, *QUERY, 5),
+            (split, (5.5, 5.5), (45.5, 45.5), 100),
+            (split, (5.5, 5.5), (10.5, 40.5), 100),
+        ]
+        for occ, a, b, n in queries:
+            r = get_single_planner(name).plan(
+                occ, a, b, rng=np.random.default_rng(4), budget=Budget(n)
+            )
+            assert r.nodes == len(r.tree_nodes) == len(r.tree_parents) >= 1
+            assert r.tree_parents[0] == -1 and r.samples <= n
+            assert r.success == (len(r.path) >= 2) == np.isfinite(r.cost) == (r.reason == "")
+            assert r.sampler == "goal-biased" and not r.fell_back
+
     def test_bad_points(self, name) -> None:
         with pytest.raises(GoalError, match="obstacle"):
             get_single_planner(name).plan(

@@ -24,7 +24,7 @@ def test_exact_fields_plan_complex_near_optimally_with_one_pass_per_goal() -> No
     assert predictor.calls == len(sc.goals)  # M passes, not M(M-1)/2
     exact = plan_tour(sc.map, sc.goals, "oracle").cost
     assert exact - 1e-6 <= r.cost <= 1.06 * exact
-    assert r.extras["predictor"] == "field"
+    assert r.learned is not None and r.learned.model == "field"
 
 
 def test_the_shipped_field_network_plans_complex_24() -> None:
@@ -34,7 +34,7 @@ def test_the_shipped_field_network_plans_complex_24() -> None:
     planner = get_planner("sreg-field")
     r = planner.plan(sc.map, sc.goals, rng=np.random.default_rng(0))
     check_tour(r, sc.map, sc.goals)
-    assert r.extras["predictor"] == "field" and r.timings["regions"] > 0
+    assert r.learned is not None and r.learned.model == "field" and r.timings["regions"] > 0
     exact = plan_tour(sc.map, sc.goals, "oracle", tour_method="lkh").cost
     assert exact - 1e-6 <= r.cost <= 1.02 * exact
     pred = planner.predictor.predict_pairs(sc.map, np.stack([sc.goals[:-1], sc.goals[1:]], 1))
@@ -42,8 +42,10 @@ def test_the_shipped_field_network_plans_complex_24() -> None:
 
 
 def test_options_are_checked() -> None:
-    with pytest.raises((OptionError, ValueError), match="onnx"):
-        get_planner("sreg-field", weights="model.pt")
+    with pytest.raises(OptionError, match="onnx runtime needs .onnx"):
+        get_planner("sreg-field", weights="model.pt", runtime="onnx")
+    with pytest.raises(OptionError, match="band_rel is not an option of the S&Reg network"):
+        get_planner("sreg", band_rel=0.2)
     with pytest.raises((OptionError, ValueError), match="band_rel"):
         get_planner("sreg-field", band_rel=-1.0)
     with pytest.raises((OptionError, ValueError), match="k must be"):

@@ -44,7 +44,9 @@ def test_shipped_weights_plan_a_small_map(planner) -> None:
     # every leg crossed the wall through the door, so the tour is at least twice the detour
     exact = plan_tour(occ, goals, "oracle").cost
     assert exact - 1e-6 <= r.cost <= 1.25 * exact
-    assert r.extras["predictor"] in ("openvino", "onnx", "torch")
+    assert r.learned is not None and r.learned.model == "sreg"
+    assert r.learned.runtime in ("openvino", "onnx", "torch")
+    assert len(r.learned.leg_regions) == len(goals)
 
 
 def test_complex_refined_is_near_optimal_and_raw_is_the_paper(planner) -> None:
@@ -75,15 +77,17 @@ def test_the_tour_is_solved_on_region_lengths_by_default(planner, scenario) -> N
     iu = np.triu_indices(len(sc.goals), 1)
     region = planner.plan(sc.map, sc.goals, rng=np.random.default_rng(0))
     regression = get_planner(
-        "sreg", predictor=planner.predictor.using("regression"), repair_rounds=0
+        "sreg", predictor=planner.predictor, lengths="regression", repair_rounds=0
     ).plan(sc.map, sc.goals, rng=np.random.default_rng(0))
     assert region.timings["lengths"] > 0 and "lengths" not in regression.timings
     err = {}
     for name, r in (("region", region), ("regression", regression)):
         check_tour(r, sc.map, sc.goals)
-        predicted = r.extras["predicted_lengths"][iu]
+        assert r.learned is not None and r.learned.lengths == name
+        predicted = r.learned.predicted[iu]
         err[name] = np.abs(predicted - exact[iu]) / exact[iu]
-    assert (region.extras["predicted_lengths"][iu] >= exact[iu] - 1e-6).all()  # real paths
+    assert region.learned is not None and region.learned.measured_pairs == len(iu[0])
+    assert (region.learned.predicted[iu] >= exact[iu] - 1e-6).all()  # real paths
     assert np.median(err["region"]) < 0.005 and np.percentile(err["region"], 90) < 0.02
     assert np.median(err["regression"]) > 10 * np.median(err["region"])
 
@@ -92,6 +96,7 @@ class MissThePassage:
     """A pair predictor whose regions are straight bands between the goals: through walls."""
 
     name = "straight-bands"
+    kind = "straight-bands"
 
     def predict_pairs(self, occupancy, pairs) -> PairPrediction:
         h, w = occupancy.shape

@@ -17,7 +17,8 @@ from traindata import train_data
 from sandreg.data.build import generate_dataset
 from sandreg.data.generate import GeneratorConfig
 from sandreg.models.checkpoint import read_checkpoint
-from sandreg.train.loop import TrainConfig, TrainError, train
+from sandreg.train.config import TrainConfig, TrainError, check_settings, recorded_config
+from sandreg.train.loop import train
 
 TINY = {"encoder_channels": (4, 8, 8, 8, 8), "head_channels": (4, 4, 4, 4), "head_hidden": 16}
 
@@ -294,8 +295,6 @@ def test_a_small_run_refuses_to_resume_with_other_data_settings_or_model(
     """Each refusal names what differs, and leaves the run's files as they were."""
     import dataclasses
 
-    from sandreg.train import loop
-
     before = _files(base_run)
     assert {"last.pt", "best.pt", "metrics.csv"} <= set(before)
     with pytest.raises(TrainError, match="no checkpoint"):
@@ -314,7 +313,7 @@ def test_a_small_run_refuses_to_resume_with_other_data_settings_or_model(
     with pytest.raises(TrainError, match="--lr 0.1"):
         train(dataclasses.replace(cfg, lr=0.1), resume=True, progress=False)
     # the other fixed settings, checked against the recorded ones as train does
-    recorded = loop.recorded_config(base_run)
+    recorded = recorded_config(base_run)
     assert recorded is not None
     for change, option in (
         ({"batch_size": 4}, "--batch-size 4"),
@@ -324,9 +323,9 @@ def test_a_small_run_refuses_to_resume_with_other_data_settings_or_model(
         ({"max_val": 4}, "--max-val 4"),
     ):
         with pytest.raises(TrainError, match=option):
-            loop._check_settings(dataclasses.replace(cfg, **change), recorded, base_run)
+            check_settings(dataclasses.replace(cfg, **change), recorded, base_run)
     # what may change: the number of epochs and the threads
-    loop._check_settings(dataclasses.replace(cfg, epochs=9, threads=2), recorded, base_run)
+    check_settings(dataclasses.replace(cfg, epochs=9, threads=2), recorded, base_run)
     assert _files(base_run) == before
 
 
@@ -344,6 +343,7 @@ def test_a_small_run_starts_from_init_and_trains_the_path_term(
     from sandreg.models.sreg import SRegNet
     from sandreg.train import loop
     from sandreg.train.data import PairTensors, path_pixels
+    from sandreg.train.tasks import task_for
 
     ds = Dataset.open(small_data)
     idx = ds.split("train")[:5]
@@ -380,11 +380,11 @@ def test_a_small_run_starts_from_init_and_trains_the_path_term(
     assert tuned["train_config"]["init"] == base
     assert tuned["train_config"]["path_floor"] == 0.0
     # fixed on resume (checked against the recorded settings as train does)
-    recorded = loop.recorded_config(tmp_path / "ft")
+    recorded = recorded_config(tmp_path / "ft")
     assert recorded is not None
     for change, option in (({"init": None}, "--init"), ({"path_floor": 0.02}, "--path-floor")):
         with pytest.raises(TrainError, match=option):
-            loop._check_settings(dataclasses.replace(cfg, epochs=2, **change), recorded, base_run)
+            check_settings(dataclasses.replace(cfg, epochs=2, **change), recorded, base_run)
     other = dataclasses.replace(
         cfg, out=str(tmp_path / "x"), model_overrides={**SMALL, "head_hidden": 32}
     )
@@ -394,4 +394,4 @@ def test_a_small_run_starts_from_init_and_trains_the_path_term(
     broken = tmp_path / "broken.pt"
     broken.write_bytes(b"not a checkpoint")
     with pytest.raises(TrainError, match="--init"):
-        loop._read_init(str(broken), loop.model_config(cfg), "sreg")
+        loop._read_init(str(broken), task_for(cfg).model_config(), "sreg")

@@ -5,7 +5,7 @@ forward pass in batches, the regions kept as the planner keeps them), for each r
 (``openvino``, ``onnx``), ONNX file, thread count and spin setting asked for (spinning is
 ONNX Runtime's; each runtime's default file is its shipped one); the figure is the median
 over repeats of the whole call's time divided by the pairs, less the region lengths' share
-(the paths measured in the predicted regions, :func:`sandreg.models.pairs.region_lengths`),
+(the paths measured in the predicted regions, :func:`sandreg.planners.lengths.region_lengths`),
 which is reported beside it (idle machine). Each setting runs on an idle machine and, with ``busy``,
 again while a second process spins on one core (another job holding a core: the case where
 a thread policy can collapse). The settings alternate within each repeat, so they share
@@ -15,7 +15,6 @@ whatever else the machine does, and ratios between them are side by side.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sandreg._cpu import usable_cpus
 
 
 def _spin(stop: Any) -> None:  # pragma: no cover - runs in the busy process
@@ -51,7 +52,8 @@ class _Busy:
 
 def _policy_runs(predictor: Any) -> dict[str, int]:
     """Batches run so far by each thread count of an OpenVINO predictor ({} otherwise)."""
-    policy = getattr(getattr(predictor, "graph", None), "policy", None)
+    graph = getattr(getattr(predictor, "backend", None), "graph", None)
+    policy = getattr(graph, "policy", None)
     if policy is None or len(policy.requests) < 2:
         return {}
     return {str(n): runs for (n, _), runs in zip(policy.requests, policy.runs)}
@@ -70,12 +72,14 @@ def bench_inference(
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Time ``predict_pairs`` on every pair of ``scenario``'s goals for each setting."""
-    from sandreg.models.runtime import (
-        OnnxPredictor,
-        OpenVinoPredictor,
-        shipped_onnx_path,
-    )
+    from sandreg.models.backends import OnnxBackend, OpenVinoBackend, shipped_path
+    from sandreg.models.kinds import get_kind
+    from sandreg.models.pairs import NetworkPairPredictor
+    from sandreg.planners.lengths import RegionLengths
     from sandreg.scenarios import load_scenario
+
+    kind = get_kind("sreg")
+    region_lengths = RegionLengths()
 
     sc = load_scenario(scenario)
     ia, ib = np.triu_indices(len(sc.goals), 1)
@@ -85,19 +89,18 @@ def bench_inference(
         for w in weights:
             for t in threads:
                 for s in spin if runtime == "onnx" else (None,):
-                    path = Path(w) if w is not None else shipped_onnx_path(runtime)
-                    predictor: OnnxPredictor | OpenVinoPredictor
+                    path = Path(w) if w is not None else shipped_path(kind, runtime)
+                    backend: OnnxBackend | OpenVinoBackend
                     if runtime == "onnx":
-                        predictor = OnnxPredictor(
-                            path, batch_size=batch_size, threads=t, spin=bool(s)
-                        )
+                        backend = OnnxBackend(path, kind, threads=t, spin=bool(s))
                     else:
-                        predictor = OpenVinoPredictor(path, batch_size=batch_size, threads=t)
+                        backend = OpenVinoBackend(path, kind, threads=t, warm_batch=batch_size)
+                    predictor = NetworkPairPredictor(backend, batch_size=batch_size)
                     predictor.predict_pairs(sc.map, pairs[: batch_size * 2])  # warm up
                     settings.append(
                         {
                             "runtime": runtime,
-                            "precision": predictor.precision,
+                            "precision": backend.precision,
                             "weights": str(path),
                             "threads": t if t else "auto",
                             "spin": s,
@@ -118,8 +121,8 @@ def bench_inference(
                     t0 = time.perf_counter()
                     pred = st["predictor"].predict_pairs(sc.map, pairs)
                     spent = time.perf_counter() - t0
-                    lengths_s = pred.timings.get("lengths", 0.0)
-                    times[k].append((spent - lengths_s) / len(pairs) * 1000.0)
+                    lengths_s = region_lengths.lengths(sc.map, pairs, pred).seconds
+                    times[k].append(spent / len(pairs) * 1000.0)
                     geo[k].append(lengths_s / len(pairs) * 1000.0)
                 if progress is not None:
                     progress(f"{load}: repeat {rep + 1}/{repeats}")
@@ -149,7 +152,7 @@ def bench_inference(
         "batch_size": batch_size,
         "repeats": repeats,
         "machine": {
-            "cpus": os.cpu_count(),
+            "cpus": usable_cpus(),
             "processor": platform.processor() or platform.machine(),
             "python": platform.python_version(),
         },

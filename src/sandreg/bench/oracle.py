@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sandreg._cpu import usable_cpus
+
 Grid = NDArray[np.bool_]
 
 
@@ -199,22 +201,21 @@ def _move_free(occ: Grid, dr: int, dc: int) -> NDArray[np.bool_]:
 
 
 def grid_dijkstra(occ: Grid, goals: NDArray[np.float64], neighbours: int) -> NDArray[np.float64]:
-    from scipy.sparse import coo_matrix
+    """The peer's pair distances: SciPy's Dijkstra over pixel centres with 8 or 16
+    neighbours, by the peer's own move rule (:func:`_move_free`: the exact checker's, which
+    lets a diagonal step touch an occupied pixel's corner, unlike the planners' grid rule
+    in :mod:`sandreg.geometry.grid`), on that module's sparse graph."""
     from scipy.sparse.csgraph import dijkstra
 
+    from sandreg.geometry.grid import Move, sparse_graph
+
     h, w = occ.shape
-    idx = np.arange(h * w).reshape(h, w)
-    src, dst, wts = [], [], []
-    for dr, dc in _grid_moves(neighbours):
-        ok = _move_free(occ, dr, dc)
-        rs, cs = np.nonzero(ok)
-        src.append(idx[rs, cs])
-        dst.append(idx[rs + dr, cs + dc])
-        wts.append(np.full(len(rs), np.hypot(dr, dc)))
-    g = coo_matrix(
-        (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(h * w, h * w)
-    ).tocsr()
-    cells = idx[goals[:, 1].astype(int), goals[:, 0].astype(int)]
+    steps = [
+        Move(dr, dc, float(np.hypot(dr, dc)), _move_free(occ, dr, dc))
+        for dr, dc in _grid_moves(neighbours)
+    ]
+    g = sparse_graph((h, w), steps)
+    cells = goals[:, 1].astype(int) * w + goals[:, 0].astype(int)
     dist = dijkstra(g, directed=False, indices=cells)
     return np.asarray(dist[:, cells], dtype=np.float64)
 
@@ -408,7 +409,7 @@ def bench_oracle(
         "goals": goals,
         "seed": seed,
         "repeats": repeats,
-        "cpus": len(os.sched_getaffinity(0)),
+        "cpus": usable_cpus(),
         "rows": rows,
     }
 

@@ -39,8 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from sandreg._version import __version__
+from sandreg._cpu import usable_cpus
 from sandreg._json import strict
+from sandreg._version import __version__
 from sandreg.planners.base import MultiGoalPlanner, TourResult
 from sandreg.scenarios import load_scenario
 
@@ -111,22 +112,22 @@ _WORKER: dict[str, Any] = {}
 
 def _init_worker(threads: int, field: bool, field_weights: str | None) -> None:
     """Load the networks once in this process (timed); other planners need nothing."""
-    from sandreg.models.runtime import OpenVinoFieldPredictor, load_predictor
+    from sandreg.models.runtime import load_predictor
 
     t0 = time.perf_counter()
-    predictor = load_predictor(threads=threads)
-    _WORKER["predictors"] = {"region": predictor, "regression": predictor.using("regression")}
+    _WORKER["sreg"] = load_predictor("sreg", threads=threads)
     _WORKER["load_s"] = time.perf_counter() - t0
     if field:
-        _WORKER["field"] = OpenVinoFieldPredictor(field_weights, threads=threads)
+        _WORKER["field"] = load_predictor("field", weights=field_weights, threads=threads)
     _WORKER["pid"] = os.getpid()
 
 
 def field_network_available(field_weights: str | os.PathLike[str] | None) -> bool:
     """Whether ``sreg-field`` can run: weights given, or a field network shipped."""
-    from sandreg.models.runtime import shipped_onnx_path
+    from sandreg.models.kinds import get_kind
+    from sandreg.models.runtime import shipped_path
 
-    return field_weights is not None or shipped_onnx_path("field").is_file()
+    return field_weights is not None or shipped_path(get_kind("field"), "openvino").is_file()
 
 
 def _names(doc: dict[str, Any]) -> list[str]:
@@ -144,10 +145,8 @@ def _run(task: Task) -> dict[str, Any]:
     sc = load_scenario(scenario)
     goals = sc.goals[:m]
     options = dict(algo.options)
-    if algo.network == "sreg":  # the loaded network, its lengths as the algorithm asks
-        options["predictor"] = _WORKER["predictors"][options.pop("lengths", "region")]
-    elif algo.network == "field":
-        options["predictor"] = _WORKER["field"]
+    if algo.network:  # the network loaded once in this process
+        options["predictor"] = _WORKER[algo.network]
     planner = algo.factory(**options)
     t0 = time.perf_counter()
     r = planner.plan(sc.map, goals, rng=np.random.default_rng(seed))
@@ -211,8 +210,8 @@ def run_paper(
     from tqdm import tqdm
 
     runs = 2 if quick else runs
-    workers = max(1, workers or len(os.sched_getaffinity(0)))
-    threads = max(1, len(os.sched_getaffinity(0)) // workers)
+    workers = max(1, workers or usable_cpus())
+    threads = max(1, usable_cpus() // workers)
     with_field = field_network_available(field_weights)
     names = [a.name for a in algorithms() if with_field or a.network != "field"]
     todo = tasks(runs, quick, names)
@@ -260,7 +259,7 @@ def run_paper(
             "python": platform.python_version(),
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
-            "cpus": len(os.sched_getaffinity(0)),
+            "cpus": usable_cpus(),
         },
         "network_load_s": loads,
         "optima": {k: {kk: vv for kk, vv in v.items() if kk != "path"} for k, v in optima.items()},

@@ -14,7 +14,6 @@ Medians over seeds; nothing else runs meanwhile unless the caller says so.
 from __future__ import annotations
 
 import json
-import os
 import platform
 import resource
 import subprocess
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from sandreg._cpu import usable_cpus
 from sandreg.scenarios import load_scenario
 
 STAGES = ("render", "inference", "regions", "lengths", "tour", "paths", "refine", "total")
@@ -80,11 +80,11 @@ def bench_sreg(
     planner = SRegPlanner()
     load_s = planner.load()
     assert planner.predictor is not None
-    regression = planner.predictor.using("regression")  # type: ignore[attr-defined]
+    network = planner.predictor
     variants: list[tuple[str, SRegPlanner]] = [
         ("refined", planner),
-        ("refined-regression", SRegPlanner(predictor=regression)),
-        ("raw", SRegPlanner(predictor=regression, refine=False)),
+        ("refined-regression", SRegPlanner(predictor=network, lengths="regression")),
+        ("raw", SRegPlanner(predictor=network, lengths="regression", refine=False)),
     ]
     field_args: list[str] = []
     if field:
@@ -180,7 +180,7 @@ def bench_sreg(
         "machine": {
             "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(),
-            "cpus": len(os.sched_getaffinity(0)),
+            "cpus": usable_cpus(),
             "predictor": getattr(planner.predictor, "name", "?"),
         },
         "load_s": load_s,

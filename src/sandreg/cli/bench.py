@@ -220,9 +220,9 @@ def _sreg(args: argparse.Namespace) -> int:
     if args.field_weights is not None:
         if not args.field:
             raise OptionError("--field-weights: give --field too")
-        from sandreg.models.runtime import OpenVinoFieldPredictor
+        from sandreg.models.runtime import load_predictor
 
-        OpenVinoFieldPredictor(args.field_weights)  # not a field network: one line, exit 2
+        load_predictor("field", weights=args.field_weights)  # not a field network: one line
     doc = bench_sreg(
         names,
         seeds=args.seeds,
@@ -282,9 +282,9 @@ def _paper(args: argparse.Namespace) -> int:
         raise OutputError(f"--out {out}: folder {out.resolve().parent} does not exist")
     check_writable_folder(out, "--out")
     if args.field_weights is not None:
-        from sandreg.models.runtime import OpenVinoFieldPredictor
+        from sandreg.models.runtime import load_predictor
 
-        OpenVinoFieldPredictor(args.field_weights)  # not a field network: one line, exit 2
+        load_predictor("field", weights=args.field_weights)  # not a field network: one line
     doc = run_paper(
         out,
         runs=args.runs,

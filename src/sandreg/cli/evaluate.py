@@ -14,12 +14,14 @@ HELP = "evaluate the network on a dataset split or a CEMP split folder"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="checkpoint (default: the shipped weights)")
+    from sandreg.models.kinds import MODEL_KINDS
+
     p.add_argument(
         "--model",
-        choices=("sreg", "field"),
+        choices=MODEL_KINDS.names(),
         default="sreg",
-        help="sreg (default): the S&Reg network; field: the distance-field network (an "
-        "ONNX file, run in OpenVINO; --weights default: the shipped one)",
+        help="sreg (default): the S&Reg network; field: the distance-field network "
+        "(--weights default: the shipped ones)",
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", metavar="DIR", help="a sandreg dataset folder")
@@ -45,10 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--runtime",
-        choices=("torch", "openvino", "onnx"),
-        default="torch",
-        help="torch (default; the shipped .pt), openvino (the shipped float .onnx in bf16, as "
-        "planning runs on a CPU with bf16) or onnx (ONNX Runtime on the shipped int8 .onnx)",
+        choices=("auto", "torch", "openvino", "onnx"),
+        default=None,
+        help="torch (default where the network ships a .pt, or for .pt weights), openvino "
+        "(the shipped float .onnx in bf16, as planning runs on a CPU with bf16), onnx (ONNX "
+        "Runtime on the shipped .onnx) or auto (what planning runs)",
     )
     p.add_argument("--batch-size", type=int_range(1, 65_536), default=32)
     p.add_argument(
@@ -65,35 +68,25 @@ def run(args: argparse.Namespace) -> int:
 
     from sandreg._atomic import check_writable_folder
     from sandreg.evaluation import evaluate_samples, write_report
-    from sandreg.models.checkpoint import shipped_weights_path
-    from sandreg.models.runtime import load_predictor, shipped_onnx_path
+    from sandreg.models.kinds import get_kind
+    from sandreg.models.runtime import load_predictor
 
     check_writable_folder(args.out, "--out")  # before any work; nothing is made here
-    predictor: Any
-    if args.model == "field":
-        from sandreg.models.runtime import OpenVinoFieldPredictor
-
-        predictor = OpenVinoFieldPredictor(args.weights, batch_size=args.batch_size)
-        precision = predictor.precision
-        weights = args.weights or shipped_onnx_path("field")
-    elif args.runtime == "torch":
-        from sandreg.models.checkpoint import load_model
-        from sandreg.models.inference import Predictor
-        from sandreg.models.runtime import check_device
-
-        check_device(args.device)
-        model = load_model(args.weights, device=args.device)
-        predictor = Predictor(
-            model, device=args.device, precision=args.precision, batch_size=args.batch_size
-        )
-        precision = predictor.precision
-        weights = args.weights or shipped_weights_path()
-    else:
-        predictor = load_predictor(
-            args.weights, device=args.device, runtime=args.runtime, batch_size=args.batch_size
-        )
-        precision = predictor.precision
-        weights = args.weights or shipped_onnx_path(args.runtime)
+    kind = get_kind(args.model)
+    runtime = args.runtime
+    if runtime is None:  # PyTorch where the network has a checkpoint, as training judges it
+        pt = args.weights is not None and str(args.weights).lower().endswith(".pt")
+        runtime = "torch" if pt or (args.weights is None and "torch" in kind.shipped) else "auto"
+    predictor: Any = load_predictor(
+        kind.name,
+        runtime,
+        args.weights,
+        device=args.device,
+        batch_size=args.batch_size,
+        precision=args.precision,
+    )
+    precision = predictor.backend.precision
+    weights = predictor.backend.path
     skipped: list[dict[str, object]] = []
     if args.cemp:
         from sandreg.data.cemp import CempSplit, UnreachableCase

@@ -33,9 +33,13 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.out)
     if args.weights is not None:
         doc = read_checkpoint(args.weights, None)  # a missing or foreign file: one line, exit 2
-        if doc["model_name"] == "field" and args.precision != "fp32":
+        from sandreg.models.kinds import get_kind
+
+        kind = get_kind(str(doc["model_name"]))
+        if args.precision not in kind.export_precisions:
             raise OptionError(
-                f"--precision {args.precision}: a distance-field model exports in fp32 only"
+                f"--precision {args.precision}: a {kind.title} model exports in "
+                f"{' or '.join(kind.export_precisions)} only"
             )
     path = export_onnx(args.out, args.weights, precision=args.precision)
     print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB)")

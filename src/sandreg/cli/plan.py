@@ -7,7 +7,6 @@ import contextlib
 import itertools
 import logging
 import math
-import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,15 +17,14 @@ from sandreg import _json as strict_json
 from sandreg._atomic import atomic_path, check_writable
 from sandreg.cli.types import bounded, nonneg_float, nonneg_int, positive_float, unit_float
 from sandreg.errors import GoalError, OptionError, OutputError
-from sandreg.goals import load_goals, parse_goals, validate_goals
+from sandreg.goals import load_goals, parse_goals
 from sandreg.maps.io import load_map
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners import TourResult, list_planners, plan_tour
+from sandreg.planners import DEFAULT_PLANNER, TourResult, list_planners, plan_tour
 from sandreg.scenarios import list_scenarios, load_scenario
 from sandreg.tsp import list_tour_methods
 
 HELP = "plan a closed tour through goals on a map"
-DEFAULT_PLANNER = "sreg"
 log = logging.getLogger(__name__)
 
 # named flags -> planner option names (passed only when given, so that each planner's own
@@ -169,60 +167,66 @@ def run(args: argparse.Namespace) -> int:
         if occupancy.frame is None:
             raise GoalError("--robot-radius-m needs a map with a world frame (ROS YAML)")
         occupancy = occupancy.inflate(radius_m=args.robot_radius_m)
-    goals = check_goals(original, occupancy, goals, args)
+    check_goals(original, occupancy, goals, args)
 
     options = planner_options_from(args)
-    result = plan_tour(occupancy, goals, planner=args.planner, seed=args.seed, **options)
+    try:
+        result = plan_tour(occupancy, goals, planner=args.planner, seed=args.seed, **options)
+    except GoalError as exc:  # plan_tour validated the goals: say where in the given frame
+        raise in_given_frame(exc, occupancy, args) from None
     report(result)
 
     write_outputs(args, occupancy, result)
     return 0 if result.success else 1
 
 
+def _where(k: int, point: Any, occupancy: OccupancyMap, args: argparse.Namespace) -> str:
+    """``goal k at (x, y)``, or in world units when the goals were given so."""
+    x, y = (float(v) for v in point)
+    if args.goals_frame == "world" and occupancy.frame is not None:
+        wx, wy = occupancy.frame.pixel_to_world(np.array([x, y]))[0]
+        return f"goal {k} at world ({wx:g}, {wy:g}) m (pixel ({x:g}, {y:g}))"
+    return f"goal {k} at ({x:g}, {y:g})"
+
+
 def check_goals(
     original: OccupancyMap, occupancy: OccupancyMap, goals: Any, args: argparse.Namespace
-) -> Any:
-    """:func:`validate_goals`, with messages that say "inside the inflated obstacles" for a
-    goal only the robot radius covers, and give world coordinates when goals were given so."""
+) -> None:
+    """What only the command line knows, checked before :func:`plan_tour` validates the goals:
+    a goal in the map's unknown space, and one that only the robot radius covers ("inside the
+    inflated obstacles"); named in world coordinates when goals were given so."""
     g = np.asarray(goals, dtype=np.float64)
+    if not (g.ndim == 2 and g.shape[1:] == (2,) and len(g)):
+        return  # plan_tour refuses it, naming what is wrong
+    inside = original.contains(g)
+    for k in range(len(g)):
+        if inside[k] and original.in_unknown(g[k]) and not original.point_free(g[k]):
+            raise GoalError(
+                f"{_where(k, g[k], occupancy, args)} is in unknown space (the map marks it "
+                "neither free nor occupied; --unknown free plans through unknown space)"
+            )
+    for k in range(len(g) if occupancy is not original else 0):
+        if inside[k] and original.point_free(g[k]) and not occupancy.point_free(g[k]):
+            radius = (
+                f"{args.robot_radius_m:g} m"
+                if args.robot_radius_m is not None
+                else f"{args.robot_radius:g} px"
+            )
+            raise GoalError(
+                f"{_where(k, g[k], occupancy, args)} is inside the inflated obstacles (robot "
+                f"radius {radius}): it is free on the map but closer than the radius to an "
+                "obstacle"
+            )
+
+
+def in_given_frame(exc: GoalError, occupancy: OccupancyMap, args: argparse.Namespace) -> GoalError:
+    """A goal's error from :func:`validate_goals`, located in world units when the goals were
+    given so (``exc`` itself otherwise)."""
     world = args.goals_frame == "world" and occupancy.frame is not None
-
-    def where(k: int) -> str:
-        x, y = g[k]
-        if world and occupancy.frame is not None:
-            wx, wy = occupancy.frame.pixel_to_world(g[k])[0]
-            return f"goal {k} at world ({wx:g}, {wy:g}) m (pixel ({x:g}, {y:g}))"
-        return f"goal {k} at ({x:g}, {y:g})"
-
-    if g.ndim == 2 and g.shape[1:] == (2,) and len(g):
-        inside = original.contains(g)
-        for k in range(len(g)):
-            if inside[k] and original.in_unknown(g[k]) and not original.point_free(g[k]):
-                raise GoalError(
-                    f"{where(k)} is in unknown space (the map marks it neither free nor "
-                    "occupied; --unknown free plans through unknown space)"
-                )
-        for k in range(len(g) if occupancy is not original else 0):
-            if inside[k] and original.point_free(g[k]) and not occupancy.point_free(g[k]):
-                radius = (
-                    f"{args.robot_radius_m:g} m"
-                    if args.robot_radius_m is not None
-                    else f"{args.robot_radius:g} px"
-                )
-                raise GoalError(
-                    f"{where(k)} is inside the inflated obstacles (robot radius {radius}): "
-                    "it is free on the map but closer than the radius to an obstacle"
-                )
-    try:
-        return validate_goals(occupancy, g)
-    except GoalError as exc:
-        if not world:
-            raise
-        text = str(exc)
-        m = re.match(r"goal (\d+) at \([^)]*\)(.*)", text, re.S)
-        if m is None:
-            raise
-        raise GoalError(where(int(m.group(1))) + m.group(2)) from None
+    if not world or exc.index is None or exc.point is None:
+        return exc
+    where = _where(exc.index, exc.point, occupancy, args)
+    return GoalError(f"{where} {exc.reason}", index=exc.index, point=exc.point, reason=exc.reason)
 
 
 def check_outputs(args: argparse.Namespace) -> None:

@@ -9,6 +9,9 @@ from typing import Any
 
 from sandreg.cli.types import bounded, device, int_range, loss_weights, positive_int, workers_int
 from sandreg.errors import OptionError
+from sandreg.models.kinds import MODEL_KINDS  # torch-free
+
+DEFAULT_MODEL = "sreg"  # TrainConfig's default (sandreg.train.config imports torch)
 
 HELP = "train the S&Reg network (checkpoint every epoch, --resume)"
 
@@ -31,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # --resume the values recorded in last.pt (an option given that differs is refused).
     p.add_argument(
         "--model",
-        choices=("sreg", "field"),
+        choices=[DEFAULT_MODEL, *(n for n in MODEL_KINDS.names() if n != DEFAULT_MODEL)],
         default=None,
         help="sreg (default): the S&Reg network; field: a distance field per goal (issue "
         "13; needs datasets made by 'sandreg data fields')",
@@ -122,9 +125,9 @@ def run(args: argparse.Namespace) -> int:
     require("torch", "sandreg train")
     from sandreg._atomic import check_writable_folder
     from sandreg.data.store import Dataset
-    from sandreg.models.field import FIELD_PRESETS
-    from sandreg.models.sreg import PRESETS
-    from sandreg.train.loop import TrainConfig, recorded_config, train
+    from sandreg.models.kinds import get_kind
+    from sandreg.train.config import TrainConfig, recorded_config
+    from sandreg.train.loop import train
 
     # everything that can be refused is refused before train() makes the output folder
     out = check_writable_folder(args.out, "--out")
@@ -134,11 +137,11 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(f"--init: no checkpoint {args.init}")
     recorded = recorded_config(args.out) if args.resume else None
     base = TrainConfig.from_dict(recorded).to_dict() if recorded else {}
-    kind = args.model or base.get("model") or "sreg"
+    kind = args.model or base.get("model") or DEFAULT_MODEL
     overrides = _overrides(args.set, kind)
     preset = args.preset or base.get("preset") or "compact"
     model = {**(base.get("model_overrides") or {}), **overrides}
-    presets = FIELD_PRESETS if kind == "field" else PRESETS
+    presets = get_kind(kind).load("presets")
     size = dataclasses.replace(presets.get(preset), **model).input_size
     datasets = [(folder, Dataset.open(folder)) for folder in args.data]
     for folder, ds in datasets:
@@ -181,16 +184,15 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overrides(items: list[str], kind: str = "sreg") -> dict[str, Any]:
+def _overrides(items: list[str], kind: str = DEFAULT_MODEL) -> dict[str, Any]:
     """``--set KEY=VALUE`` for model init arguments: a known key, a value of its type
     (integers >= 1, dropout in [0, 1), true/false for flags, [..] for channel lists)."""
     import dataclasses
     import json
 
-    from sandreg.models.field import FieldConfig
-    from sandreg.models.sreg import SRegConfig
+    from sandreg.models.kinds import get_kind
 
-    config_class: Any = FieldConfig if kind == "field" else SRegConfig
+    config_class: Any = get_kind(kind).load("network").config_class
     fields = {f.name: f for f in dataclasses.fields(config_class)}
     defaults = config_class()
     out: dict[str, Any] = {}

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from sandreg._atomic import signals_deferred
+from sandreg._cpu import usable_cpus
+from sandreg._files import sha256_file
 from sandreg._killpoint import kill_point
 from sandreg.data._reaper import start_reaper
 from sandreg.data.generate import GENERATOR_VERSION, GeneratorConfig, make_sample
@@ -26,7 +28,6 @@ from sandreg.data.store import (
     Dataset,
     Shard,
     read_manifest,
-    sha256_file,
     shard_name,
     split_codes,
     write_manifest,
@@ -446,7 +447,7 @@ def _build(
         progress(done)
     t0 = time.perf_counter()
     try:
-        finished = run_tasks(build_shard, todo, workers or os.cpu_count() or 1)
+        finished = run_tasks(build_shard, todo, workers or usable_cpus())
         try:
             for res in finished:
                 results[res[0]] = res
@@ -505,7 +506,7 @@ def _build(
         build={
             "seconds_last_run": round(elapsed, 3),
             "samples_last_run": sum(t[4] for t in todo),
-            "workers": workers or os.cpu_count(),
+            "workers": workers or usable_cpus(),
             "executor": executor,
         },
     )

@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
+from sandreg._files import sha256_file
 from sandreg._killpoint import kill_point
 from sandreg.data.sample import Sample
 from sandreg.errors import SandregError
@@ -90,14 +91,6 @@ def _check_split(split: str) -> None:
 
 def shard_name(i: int) -> str:
     return f"shard-{i:05d}.npz"
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def encode_shard(samples: Sequence[Sample]) -> dict[str, NDArray[Any]]:

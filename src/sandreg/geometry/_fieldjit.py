@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from sandreg._native import I64, INT, PTR, contiguous, fn
-from sandreg.geometry._gridjit import as_grid, buf, check
+from sandreg.geometry.grid import as_grid, buf, check
 
 _field = fn("sr_field_from_sources", INT, PTR, I64, I64, PTR, PTR, I64, PTR, PTR, PTR, I64, I64)
 

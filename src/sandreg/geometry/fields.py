@@ -7,7 +7,7 @@ the minimum, over the *sources* (``g`` and every corner) that see ``x``, of the 
 exact distance from ``g`` plus the straight segment to ``x``.  The corners' distances come
 from one Dijkstra over the oracle's visibility graph; each pixel then takes its minimum
 with the exact integer sight test of :mod:`sandreg.geometry.segments`.  A real grid path's
-length (:func:`sandreg.geometry._gridjit.grid_distances`, 8 neighbours) bounds each pixel
+length (:func:`sandreg.geometry.grid.grid_distances`, 8 neighbours) bounds each pixel
 from above, so only the sources that could beat it are tested.
 
 The goal is taken at the oracle's fixed-point resolution (1/65536 px; pixel centres and
@@ -22,8 +22,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg import _native
+from sandreg._cpu import in_chunks
 from sandreg.errors import SandregError
-from sandreg.geometry.oracle import VisibilityGraph, _csr, in_chunks
+from sandreg.geometry.grid import cells_at, grid_distances
+from sandreg.geometry.oracle import VisibilityGraph, _csr
 from sandreg.geometry.segments import FIXED_SCALE, point_free, to_fixed
 
 
@@ -88,15 +90,11 @@ def _upper_bound(occ: NDArray[np.bool_], g: NDArray[np.float64]) -> NDArray[np.f
     """Each pixel's 8-neighbour grid distance from a free pixel whose closed square holds
     the goal, plus the straight step from the goal to that pixel's centre (it stays in the
     square): a real path's length, so at least the exact distance."""
-    from sandreg.geometry._gridjit import grid_distances
-
     h, w = occ.shape
-    cols = {math.floor(g[0])} | ({int(g[0]) - 1} if g[0] == int(g[0]) else set())
-    rows = {math.floor(g[1])} | ({int(g[1]) - 1} if g[1] == int(g[1]) else set())
+    free = ~occ
     best = np.full((h, w), np.inf)
-    for r in sorted(rows):
-        for c in sorted(cols):
-            if 0 <= r < h and 0 <= c < w and not occ[r, c]:
-                step = math.hypot(g[0] - c - 0.5, g[1] - r - 0.5)
-                best = np.minimum(best, grid_distances(~occ, r * w + c).reshape(h, w) + step)
+    for cell in cells_at(free, g):
+        r, c = divmod(cell, w)
+        step = math.hypot(g[0] - c - 0.5, g[1] - r - 0.5)
+        best = np.minimum(best, grid_distances(free, cell).reshape(h, w) + step)
     return best

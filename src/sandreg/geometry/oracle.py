@@ -27,8 +27,6 @@ The method is exact up to the fixed-point rounding of non-dyadic query points
 
 from __future__ import annotations
 
-import itertools
-import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -37,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sandreg import _native
+from sandreg import _cpu, _native
 from sandreg.errors import SandregError
 from sandreg.geometry.segments import FIXED_SCALE, to_fixed
 
@@ -86,30 +84,17 @@ def convex_corners(occupied: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDAr
 
 
 def _threads() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    """:func:`sandreg._cpu.usable_cpus`, the thread count of this module's :func:`in_chunks`
+    (kept for the callers not yet moved to :mod:`sandreg._cpu`, and the tests that patch it)."""
+    return _cpu.usable_cpus()
 
 
 def in_chunks(
     run: Callable[[int, int], None], n: int, *, per_thread: int = 32, min_per_thread: int = 8
 ) -> None:
-    """``run(lo, hi)`` over ``0 <= lo < hi <= n`` in contiguous chunks, on as many threads
-    as this process has cores (GIL-free kernels); serially when ``n`` is under
-    ``min_per_thread`` items a thread (items of a millisecond or more pay from one each)."""
-    threads = _threads()
-    if threads == 1 or n < min_per_thread * threads:
-        if n:
-            run(0, n)
-        return
-    bounds = np.linspace(0, n, per_thread * threads + 1).astype(np.int64)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        jobs = [
-            pool.submit(run, int(lo), int(hi)) for lo, hi in itertools.pairwise(bounds) if hi > lo
-        ]
-        for job in jobs:
-            job.result()
+    """:func:`sandreg._cpu.in_chunks` on :func:`_threads` threads (kept for the callers not
+    yet moved to :mod:`sandreg._cpu`)."""
+    _cpu.in_chunks(run, n, per_thread=per_thread, min_per_thread=min_per_thread, threads=_threads())
 
 
 def _csr(
@@ -195,7 +180,7 @@ class VisibilityGraph:
         return len(self.corners)
 
     def _workers(self) -> int:
-        return _threads()
+        return _cpu.usable_cpus()
 
     def _tables(self) -> tuple[np.ndarray, ...]:
         tables = self._cache.get("tables")
@@ -357,7 +342,7 @@ class VisibilityGraph:
             t0 = time.perf_counter()
             sweep(*args, sample, *no_clip)
             per_corner = (time.perf_counter() - t0) / n
-            self._cache["graph_seconds"] = per_corner * self.n_corners / _threads()
+            self._cache["graph_seconds"] = per_corner * self.n_corners / _cpu.usable_cpus()
         return float(self._cache["graph_seconds"]) < GRAPH_SECONDS  # type: ignore[arg-type]
 
     def _astar_pairs(

@@ -7,9 +7,10 @@ the path wraps around (local tightening), all in one C kernel (``src/csrc/paths.
 never leaves the path's homotopy class, so the result is close to the shortest path *of that
 class*; a path that went around the wrong side of an obstacle stays there.
 
-:func:`grid_path` is a complete fallback: Dijkstra over the centres of free pixels with 8
-neighbours (a diagonal move only where both pixels beside it are free), joined to the exact
-end points.  Any two points of one free component are connected.
+:func:`grid_path` is a complete fallback: a shortest grid path over the centres of free
+pixels (:func:`sandreg.geometry.grid.shortest_cells`: 8 neighbours, a diagonal move only
+where both pixels beside it are free), joined to the exact end points.  Any two points of
+one free component are connected.
 """
 
 from __future__ import annotations
@@ -22,13 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sandreg._native import F64, I64, INT, PTR, contiguous, fn, grid_arg, take
-from sandreg.geometry.segments import FIXED_SCALE
-
-
-def snap(points: ArrayLike) -> NDArray[np.float64]:
-    """Round points to the fixed-point grid of the exact checks (1/65536 px)."""
-    return np.round(np.asarray(points, dtype=np.float64) * FIXED_SCALE) / FIXED_SCALE
-
+from sandreg.geometry.grid import cells_at, shortest_cells
 
 SHORTCUT_WINDOW = 256
 """How many later points of the polyline a point tries to see in one shortcut pass."""
@@ -191,45 +186,14 @@ def grid_path(
     ``start`` and ``goal`` must be free points; the path leaves each through the centre of
     a free pixel it lies in (a segment inside one pixel is free).
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    occ = np.asarray(occupied, dtype=bool)
-    h, w = occ.shape
+    free = ~np.asarray(occupied, dtype=bool)
     s = np.asarray(start, dtype=np.float64)
     g = np.asarray(goal, dtype=np.float64)
-    cells = []
-    for p in (s, g):
-        c, r = _free_cell(occ, p)
-        if r < 0:
-            return None
-        cells.append(r * w + c)
-    free = ~occ
-    idx = np.arange(h * w).reshape(h, w)
-    rows, cols, lens = [], [], []
-    moves = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0)))
-    for dr, dc, d in moves:
-        r0, r1 = 0, h - dr
-        c0, c1 = max(0, -dc), w - max(0, dc)
-        a = free[r0:r1, c0:c1] & free[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-        if dr and dc:  # a diagonal move needs both pixels beside it free (no corner cutting)
-            a &= free[r0 + dr : r1 + dr, c0:c1] & free[r0:r1, c0 + dc : c1 + dc]
-        u = idx[r0:r1, c0:c1][a]
-        v = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][a]
-        rows += [u, v]
-        cols += [v, u]
-        lens.append(np.full(2 * len(u), d))
-    graph = coo_matrix(
-        (np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w,) * 2
-    ).tocsr()
-    dist, pred = dijkstra(graph, indices=cells[0], return_predecessors=True)
-    if not np.isfinite(dist[cells[1]]):
+    ends = [cells_at(free, p) for p in (s, g)]
+    if not (ends[0] and ends[1]):
         return None
-    chain = [cells[1]]
-    while chain[-1] != cells[0]:
-        chain.append(int(pred[chain[-1]]))
-    chain.reverse()
-    return cells_path(np.array(chain), w, s, g)
+    chain = shortest_cells(free, ends[0][0], ends[1][0])
+    return None if chain is None else cells_path(chain, free.shape[1], s, g)
 
 
 def cells_path(
@@ -243,16 +207,3 @@ def cells_path(
         turn = np.any(step[1:] != step[:-1], axis=1)
         centres = np.vstack([centres[:1], centres[1:-1][turn], centres[-1:]])
     return np.vstack([start, centres, goal])
-
-
-def _free_cell(occ: NDArray[np.bool_], p: NDArray[np.float64]) -> tuple[int, int]:
-    """A free pixel ``(col, row)`` containing point ``p`` (on an edge: any adjacent free one)."""
-    h, w = occ.shape
-    x, y = float(p[0]), float(p[1])
-    cols = {math.floor(x)} | ({int(x) - 1} if x == int(x) else set())
-    rows = {math.floor(y)} | ({int(y) - 1} if y == int(y) else set())
-    for r in sorted(rows):
-        for c in sorted(cols):
-            if 0 <= r < h and 0 <= c < w and not occ[r, c]:
-                return c, r
-    return -1, -1

@@ -4,8 +4,9 @@ A region-guided planner samples mostly inside the predicted region; when the thr
 region misses a passage (a door, a gap the network closed), the goals are not joined and
 the planner falls back to wider sampling.  :func:`connect_region` adds, only then, the
 grid shortest path between the goals weighted by ``1 - p`` (through free pixels,
-4-connected, so it prefers the network's own probable pixels), dilated by ``width`` pixels,
-so the region always joins its goals when the map does.
+4-connected, so it prefers the network's own probable pixels:
+:func:`sandreg.geometry.grid.shortest_cells`), dilated by ``width`` pixels, so the region
+always joins its goals when the map does.
 """
 
 from __future__ import annotations
@@ -16,9 +17,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg import _native
+from sandreg._cpu import in_chunks
 from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_mask, disc_window
-from sandreg.geometry.oracle import in_chunks
+from sandreg.geometry.grid import (
+    cells_at,
+    components,
+    draw_bands,
+    grid_distances,
+    masked_astar,
+    pair_band_levels,
+    shortest_cells,
+)
 
 
 def _cell(free: NDArray[np.bool_], point: NDArray[np.float64], radius: float) -> int | None:
@@ -47,7 +56,7 @@ def region_joins(
         region | disc_mask(occupied.shape, start, radius) | disc_mask(occupied.shape, goal, radius)
     )
     mask &= ~occupied
-    labels = _native.free_components(np.ascontiguousarray(~mask))
+    labels = components(mask)
     a, b = _cell(mask, start, radius), _cell(mask, goal, radius)
     if a is None or b is None:
         return False
@@ -75,31 +84,17 @@ def connect_region(
     if region_joins(occupied, p > threshold, start, goal, radius):
         return p, False
     from scipy import ndimage
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
 
     free = ~np.asarray(occupied, dtype=bool)
-    h, w = free.shape
     a, b = _cell(free, start, radius), _cell(free, goal, radius)
     if a is None or b is None:
         return p, False
-    cost = 0.05 + (1.0 - np.clip(p, 0.0, 1.0)).ravel()
-    idx = np.arange(h * w).reshape(h, w)
-    right = free[:, :-1] & free[:, 1:]
-    down = free[:-1, :] & free[1:, :]
-    src = np.concatenate([idx[:, :-1][right], idx[:-1, :][down]])
-    dst = np.concatenate([idx[:, 1:][right], idx[1:, :][down]])
-    weights = 0.5 * (cost[src] + cost[dst])
-    graph = coo_matrix((weights, (src, dst)), shape=(h * w, h * w)).tocsr()
-    dist, pred = dijkstra(graph, directed=False, indices=a, return_predecessors=True)
-    if not np.isfinite(dist[b]):
+    cost = 0.05 + (1.0 - np.clip(p, 0.0, 1.0))  # (float32, as p)
+    chain = shortest_cells(free, a, b, neighbours=4, cost=cost)
+    if chain is None:
         return p, False
-    corridor = np.zeros(h * w, dtype=bool)
-    node = b
-    while node >= 0:
-        corridor[node] = True
-        node = int(pred[node]) if node != a else -1
-    band = corridor.reshape(h, w)
+    band = np.zeros(free.shape, dtype=bool)
+    band.flat[chain] = True
     if width > 0:  # (scipy dilates until nothing changes for iterations=0)
         band = ndimage.binary_dilation(band, iterations=width)
     band &= free
@@ -256,8 +251,6 @@ class BandLevels:
         """``out[p]`` for the pairs ``which`` over the cells ``free`` (each value of a field
         covering ``factor`` x ``factor`` of them), the goals' ``ends`` given on those cells
         (:meth:`_End.on`): on threads, a scratch each."""
-        from sandreg.geometry._gridjit import pair_band_levels
-
         targets = np.zeros((len(ends), *free.shape), dtype=bool)
         for g, e in enumerate(ends):
             targets[g, e.rows, e.cols] = e.targets
@@ -324,7 +317,7 @@ class _End:
             mask = self.disc.copy()
             r, c = self.cell // self.width - r0, self.cell % self.width - c0
             mask[r, c] = True
-            labels = _native.free_components(np.ascontiguousarray(~mask))
+            labels = components(mask)
             self.near = labels == labels[r, c]
         self._on: dict[int, _Cells] = {}
 
@@ -381,8 +374,6 @@ def band_masks(
 ) -> NDArray[np.uint8]:
     """``(K, R, R)`` uint8 bands, 255 where ``fields[ia[p]] + fields[ib[p]]`` (float32
     sums) is at most ``levels[p]`` and 0 elsewhere, on threads."""
-    from sandreg.geometry._gridjit import draw_bands
-
     fields = np.ascontiguousarray(fields, dtype=np.float32)
     ia = np.ascontiguousarray(ia, dtype=np.int64)
     ib = np.ascontiguousarray(ib, dtype=np.int64)
@@ -465,8 +456,7 @@ class RegionPaths:
         exact_heuristic: bool = False,
     ) -> NDArray[np.float64] | None:
         """See :func:`region_path` (and the class's docstring for ``exact_heuristic``)."""
-        from sandreg.geometry._gridjit import grid_distances, masked_astar
-        from sandreg.geometry.paths import _free_cell, cells_path, shorten_path
+        from sandreg.geometry.paths import cells_path, shorten_path
         from sandreg.geometry.segments import point_free
 
         occ = self.occupied
@@ -476,10 +466,10 @@ class RegionPaths:
         s, g = np.asarray(start, np.float64), np.asarray(goal, np.float64)
         cells = []
         for p in (s, g):
-            c, r = _free_cell(occ, p)
-            if r < 0 or not point_free(occ, p):  # (a point on a pinch is not free)
+            at = cells_at(self.free, p)
+            if not at or not point_free(occ, p):  # (a point on a pinch is not free)
                 return None
-            cells.append(r * w + c)
+            cells.append(at[0])
         heuristic = self._no_field
         if exact_heuristic:
             if cells[1] != self._field_cell:

@@ -1,6 +1,6 @@
 """The S&Reg network, its loss, checkpoints and runtimes.
 
-The PyTorch parts (network, loss, checkpoints, :class:`~sandreg.models.inference.Predictor`)
+The PyTorch parts (network, loss, checkpoints, the torch backend)
 load on first use, so that torch-free code (:mod:`sandreg.models.pairs`,
 :mod:`sandreg.models.runtime`, used by the planners) can be imported without paying for
 ``import torch``.
@@ -12,6 +12,8 @@ import importlib
 from typing import Any
 
 _LAZY = {
+    "load_predictor": "sandreg.models.runtime",
+    "get_kind": "sandreg.models.kinds",
     "load_model": "sandreg.models.checkpoint",
     "save_checkpoint": "sandreg.models.checkpoint",
     "shipped_weights_path": "sandreg.models.checkpoint",

@@ -3,17 +3,14 @@
 A checkpoint is an ordinary ``torch.save`` zip archive whose zip comment (the archive's last
 bytes, which zip readers and ``torch.load`` skip) holds ``sandreg-sha256:<hex>``, the SHA-256
 of every byte before it.  :func:`read_checkpoint` verifies it, so one flipped byte anywhere in
-the file is refused with a one-line :class:`CheckpointError`.  Files written before the seal
-existed still load (with a warning). The shipped weights are sealed like any checkpoint; a
-failed check on them says to reinstall.
+the file, or a file with no seal, is refused with a one-line :class:`CheckpointError`.  The
+shipped weights are sealed like any checkpoint; a failed check on them says to reinstall.
 
 The shipped weights live in ``sandreg/models/weights/`` and load by default.
 """
 
 from __future__ import annotations
 
-import hashlib
-import logging
 import os
 import warnings
 from collections.abc import Mapping
@@ -24,17 +21,11 @@ from typing import Any
 import torch
 
 from sandreg._atomic import atomic_path
+from sandreg._files import sha256_file
 from sandreg.errors import SandregError
-from sandreg.models.sreg import SRegNet
-from sandreg.registry import Registry
-
-log = logging.getLogger(__name__)
+from sandreg.models.kinds import MODEL_KINDS, get_kind
 
 SHIPPED_WEIGHTS = "sreg-compact.pt"
-# SHA-256 of the first shipped weights file (unsealed, written before the seal existed): an
-# unsealed file at the shipped path must be that one. The shipped file now is sealed and
-# verifies itself.
-SHIPPED_SHA256 = "c1e17801c43fe167fe5c4dd85d379c3225e5b54a1092b87e6cba9b4a2dc8d3e4"
 
 SEAL_MAGIC = b"sandreg-sha256:"
 SEAL_LEN = len(SEAL_MAGIC) + 64
@@ -42,11 +33,10 @@ _EOCD = b"PK\x05\x06"  # a zip archive's end-of-central-directory record: 22 byt
 _EOCD_LEN = 22
 
 
-MODELS: Registry[Any] = Registry("model")
-"""The networks a checkpoint may hold, by their ``model_name``; each class has a
-``config_class`` with ``from_dict``/``to_dict``."""
-MODELS.add("sreg", SRegNet)
-MODELS.add_lazy("field", "sandreg.models.field:FieldNet")
+def network_class(model_name: str) -> Any:
+    """The network class of a kind (:mod:`sandreg.models.kinds`); each has a
+    ``config_class`` with ``from_dict``/``to_dict``."""
+    return get_kind(model_name).load("network")
 
 
 class CheckpointError(SandregError):
@@ -55,19 +45,6 @@ class CheckpointError(SandregError):
 
 def shipped_weights_path() -> Path:
     return Path(str(resources.files("sandreg.models") / "weights" / SHIPPED_WEIGHTS))
-
-
-def _sha256_prefix(fh: Any, n: int) -> str:
-    h = hashlib.sha256()
-    fh.seek(0)
-    left = n
-    while left > 0:
-        chunk = fh.read(min(1 << 20, left))
-        if not chunk:
-            break
-        h.update(chunk)
-        left -= len(chunk)
-    return h.hexdigest()
 
 
 def seal_file(path: str | os.PathLike[str]) -> str:
@@ -84,7 +61,7 @@ def seal_file(path: str | os.PathLike[str]) -> str:
         fh.seek(size - 2)
         fh.write(SEAL_LEN.to_bytes(2, "little"))
         fh.flush()
-        digest = _sha256_prefix(fh, size)
+        digest = sha256_file(fh, size)
         fh.seek(size)
         fh.write(SEAL_MAGIC + digest.encode("ascii"))
         fh.flush()
@@ -106,7 +83,7 @@ def verify_file(path: str | os.PathLike[str]) -> bool:
                 if not trailer.startswith(SEAL_MAGIC):
                     raise CheckpointError(f"checkpoint {p} is corrupted (its checksum is damaged)")
                 expected = trailer[len(SEAL_MAGIC) :]
-                if _sha256_prefix(fh, size - SEAL_LEN).encode("ascii") != expected:
+                if sha256_file(fh, size - SEAL_LEN).encode("ascii") != expected:
                     raise CheckpointError(
                         f"checkpoint {p} is corrupted (checksum mismatch); refusing to load it"
                     )
@@ -146,23 +123,12 @@ def _is_shipped(p: Path) -> bool:
     return shipped.is_file() and p.resolve() == shipped.resolve()
 
 
-def _check_unsealed(p: Path) -> None:
-    if _is_shipped(p):
-        with open(p, "rb") as fh:
-            if _sha256_prefix(fh, p.stat().st_size) != SHIPPED_SHA256:
-                raise CheckpointError(
-                    f"the shipped weights {p} are corrupted (checksum mismatch); reinstall sandreg"
-                )
-        return
-    log.warning("%s carries no checksum (written by an older sandreg); loading it unverified", p)
-
-
 def read_checkpoint(
     path: str | os.PathLike[str], model_name: str | None = "sreg"
 ) -> dict[str, Any]:
     """The checkpoint's document after verifying its checksum (raises CheckpointError);
     it must hold a ``model_name`` network (``sreg``: S&Reg, ``field``: a distance field;
-    None: any of :data:`MODELS`)."""
+    None: any kind of :mod:`sandreg.models.kinds`)."""
     p = Path(path)
     if not p.is_file():
         raise CheckpointError(f"weights file not found: {p}")
@@ -177,7 +143,9 @@ def read_checkpoint(
             ) from None
         raise
     if not sealed:
-        _check_unsealed(p)
+        raise CheckpointError(
+            f"{p} carries no checksum: not a checkpoint sandreg wrote (it seals every one)"
+        )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # torch warns about what it then refuses
@@ -187,9 +155,9 @@ def read_checkpoint(
         raise CheckpointError(
             f"cannot read weights {p}: not a readable PyTorch checkpoint ({first})"
         ) from None
-    names = MODELS.names() if model_name is None else [model_name]
+    names = MODEL_KINDS.names() if model_name is None else [model_name]
     if not isinstance(doc, dict) or doc.get("model_name") not in names:
-        what = {"sreg": "S&Reg", "field": "distance-field"}.get(model_name or "", "model")
+        what = get_kind(model_name).title if model_name is not None else "model"
         raise CheckpointError(f"{p} is not a sandreg {what} checkpoint")
     for key in ("config", "state_dict"):
         if not isinstance(doc.get(key), dict):
@@ -233,7 +201,7 @@ def model_config_of(doc: dict[str, Any], path: str | os.PathLike[str]) -> Any:
     """The checkpoint's model configuration (an :class:`SRegConfig` for an S&Reg
     checkpoint; raises a one-line CheckpointError)."""
     try:
-        return MODELS.get(doc["model_name"]).config_class.from_dict(doc["config"])
+        return network_class(doc["model_name"]).config_class.from_dict(doc["config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(
             f"checkpoint {path} has a broken model configuration ({type(exc).__name__}: {exc})"
@@ -245,7 +213,7 @@ def model_from_checkpoint(doc: dict[str, Any], path: str | os.PathLike[str]) -> 
     an :class:`SRegNet` for an S&Reg checkpoint."""
     config = model_config_of(doc, path)
     try:
-        model = MODELS.get(doc["model_name"])(config)
+        model = network_class(doc["model_name"])(config)
     except (TypeError, ValueError, RuntimeError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
         raise CheckpointError(

@@ -25,7 +25,6 @@ Precisions:
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import os
@@ -41,8 +40,10 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 
 from sandreg._atomic import atomic_path
+from sandreg._files import sha256_file
 from sandreg.models.blocks import DecodeBlock
 from sandreg.models.checkpoint import load_model, read_checkpoint, shipped_weights_path
+from sandreg.models.kinds import ModelKind, get_kind
 from sandreg.models.sreg import SRegNet
 
 OPSET = 17
@@ -92,31 +93,18 @@ class FieldInner(torch.nn.Module):
         return F.softplus(m.head(m.decoder(m.encoder(x))))
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _export(model: SRegNet, example: torch.Tensor, buf: io.BytesIO) -> None:
+def _export(
+    kind: ModelKind, model: torch.nn.Module, example: torch.Tensor, buf: io.BytesIO
+) -> None:
+    """The kind's export wrapper around ``model``, traced to ONNX with its named outputs."""
+    names = list(kind.outputs)
     torch.onnx.export(
-        InnerResolution(model),
+        kind.load("export_wrapper")(model),
         (example,),
         buf,  # type: ignore[arg-type]  # a file object works too
         input_names=["image"],
-        output_names=["region", "length"],
-        dynamic_axes={"image": {0: "batch"}, "region": {0: "batch"}, "length": {0: "batch"}},
-        opset_version=OPSET,
-        dynamo=False,
-    )
-
-
-def _export_field(model: torch.nn.Module, example: torch.Tensor, buf: io.BytesIO) -> None:
-    torch.onnx.export(
-        FieldInner(model),
-        (example,),
-        buf,  # type: ignore[arg-type]  # a file object works too
-        input_names=["image"],
-        output_names=["field"],
-        dynamic_axes={"image": {0: "batch"}, "field": {0: "batch"}},
+        output_names=names,
+        dynamic_axes={n: {0: "batch"} for n in ["image", *names]},
         opset_version=OPSET,
         dynamo=False,
     )
@@ -227,20 +215,19 @@ def export_onnx(
 
     src = Path(weights) if weights is not None else shipped_weights_path()
     doc = read_checkpoint(src, None)
-    kind = str(doc["model_name"])
-    if kind == "field" and precision != "fp32":
-        raise ValueError("a distance-field model exports in fp32 only (--precision fp32)")
-    model = load_model(src, model_name=kind).eval()
+    kind = get_kind(str(doc["model_name"]))
+    if precision not in kind.export_precisions:
+        raise ValueError(
+            f"a {kind.title} model exports in {' or '.join(kind.export_precisions)} only"
+        )
+    model = load_model(src, model_name=kind.name).eval()
     families = calibration_families(doc)
     size = model.config.input_size
     example = torch.rand(2, model.config.in_channels, size, size)
     buf = io.BytesIO()
     with warnings.catch_warnings():  # the input-shape check traces as a constant: as meant
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        if kind == "field":
-            _export_field(model, example, buf)
-        else:
-            _export(model, example, buf)
+        _export(kind, model, example, buf)
     proto = onnx.load_from_string(buf.getvalue())
     if precision == "int8":
         with tempfile.TemporaryDirectory() as tmp:
@@ -248,7 +235,7 @@ def export_onnx(
     meta = {
         "model_name": model.model_name,
         "config": json.dumps(model.config.to_dict(), sort_keys=True),
-        "source_sha256": _sha256(src),
+        "source_sha256": sha256_file(src),
         "source": src.name,
         "precision": precision,
         "region_resolution": str(size // model.config.input_downsample),

@@ -101,6 +101,12 @@ class FieldNet(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
 
+def graph_outputs(model: FieldNet, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The network's output as its graph's named output (``field`` ``(B, 1, S, S)``,
+    normalised): what the torch backend returns."""
+    return {"field": model(x).field}
+
+
 FIELD_FLOOR = 8.0 / (256 * 2**0.5)
 """The relative error's denominator is at least this (8 px at 256x256, normalised): near the
 goal a pixel's error counts as absolute, not relative."""

@@ -18,12 +18,11 @@ predicted shortest-path distance ``f_i(x)`` to every pixel ``x``.  For a pair ``
   more often, for lower length errors at the cost of somewhat wider bands:
   docs/experiments/2026-12-14-field-band-slack.md.)
 
-Then, as for the S&Reg network (:mod:`sandreg.models.pairs`), a pair's length is by default
-that of a real path kept to its region, measured by exact geometry.  M goals cost M network
-passes instead of M(M-1)/2.
+The lengths returned are the fields' readings ``d_ij`` (raised to the straight line); as
+for the S&Reg network, a planner may measure real paths kept to the regions instead
+(:mod:`sandreg.planners.lengths`).  M goals cost M network passes instead of M(M-1)/2.
 
-Torch-free: a runtime (:class:`sandreg.models.runtime.OpenVinoFieldPredictor`) supplies the
-batch forward pass.
+Torch-free: a backend (:mod:`sandreg.models.backends`) supplies the batch forward pass.
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ import math
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,7 +41,7 @@ from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_window
 from sandreg.geometry.regions import BandLevels, band_masks
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.models.pairs import check_lengths, finish_prediction, pairs_array
+from sandreg.models.pairs import network_prediction, pairs_array
 from sandreg.prediction import PairPrediction
 
 BAND_REL = 0.1
@@ -51,47 +51,49 @@ BAND_PX = 12.0
 
 
 class FieldPairPredictor:
-    """A :class:`~sandreg.prediction.PairPredictor` around a field network's batch
-    forward pass.
-
-    Subclasses implement :meth:`forward_fields`: ``(B, 2, S, S)`` uint8 inputs
-    (:func:`sandreg.encoding.render_field_input`) -> fields ``(B, R, R)`` normalised by
-    the input's diagonal ``S * sqrt(2)`` (any square resolution ``R`` dividing ``S``).
+    """A :class:`~sandreg.prediction.PairPredictor` for a distance-field network, on a
+    backend.
 
     Args:
-        input_size: ``S``, the network's side.
+        backend: what runs the network's graph (:mod:`sandreg.models.backends`):
+            ``(B, 2, S, S)`` uint8 inputs (:func:`sandreg.encoding.render_field_input`) ->
+            ``field`` ``(B, 1, R, R)`` normalised by the input's diagonal ``S * sqrt(2)``
+            (any square resolution ``R`` dividing ``S``).
         batch_size: goals per forward pass.
         band_rel, band_px: the band's slack (module docstring).
-        lengths: ``region`` (default: a real path kept to the band) or ``field`` (the
-            fields' reading ``d_ij``, raised to the straight line).
         join: raise a band that does not join its goals to the slack above its lowest
             joining level (module docstring); False keeps every band at the fixed slack.
     """
 
-    name = "field"
+    kind = "field"
 
     def __init__(
         self,
-        input_size: int,
-        batch_size: int = 8,
+        backend: Any,
         *,
+        batch_size: int = 8,
         band_rel: float = BAND_REL,
         band_px: float = BAND_PX,
-        lengths: str = "region",
         join: bool = True,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if not (band_rel >= 0 and band_px >= 0 and math.isfinite(band_rel + band_px)):
             raise ValueError(f"band_rel and band_px must be >= 0, got {band_rel}, {band_px}")
-        self.input_size = int(input_size)
+        self.backend = backend
+        self.input_size = int(backend.input_size)
         self.batch_size = int(batch_size)
         self.band_rel, self.band_px = float(band_rel), float(band_px)
-        self.lengths = "regression" if lengths == "field" else check_lengths(lengths)
         self.join = bool(join)
 
+    @property
+    def name(self) -> str:
+        """The runtime the network runs in (``openvino``, ``onnx``, ``torch``)."""
+        return str(self.backend.name)
+
     def forward_fields(self, x: NDArray[np.uint8]) -> NDArray[np.float32]:
-        raise NotImplementedError
+        """Fields ``(B, R, R)`` (normalised) for drawn ``(B, 2, S, S)`` inputs."""
+        return np.array(self.backend.forward(x)["field"][:, 0], dtype=np.float32)
 
     def _batches(self, n: int) -> Iterator[tuple[int, int]]:
         for i in range(0, n, self.batch_size):
@@ -200,14 +202,12 @@ class FieldPairPredictor:
         regions = self._bands(fields, goals, ia, ib, lengths, levels)
         t3 = time.perf_counter()
         timings = {"render": t1 - t0, "inference": t2 - t1, "regions": t3 - t2}
-        pred = finish_prediction(
-            occupancy, frame, net_occ, pts, net_pts, regions, lengths, self.lengths, timings
-        )
+        pred = network_prediction(occupancy, frame, net_pts, regions, lengths, timings)
         return FieldPrediction(
             lengths=pred.lengths,
             regions=pred.regions,
             timings=pred.timings,
-            from_region=pred.from_region,
+            frame=frame,
             disagreement=frame.lengths_to_map(np.abs(d_ab - d_ba)),
             passes=len(goals),
         )

@@ -1,23 +1,18 @@
-"""The network as a pair predictor: maps of any size in, lengths and regions in map units out.
+"""The S&Reg network as a pair predictor: maps of any size in, lengths and regions in map
+units out.
 
-Torch-free: the runtimes (:mod:`sandreg.models.inference` for PyTorch,
-:mod:`sandreg.models.runtime` for ONNX Runtime) supply only a batch forward pass; rendering
-the inputs, the network frame and the bookkeeping live here once.
+Torch-free: the predictor runs on a backend (:mod:`sandreg.models.backends`: OpenVINO, ONNX
+Runtime or PyTorch), which supplies only a batch forward pass; rendering the inputs, the
+network frame and the bookkeeping live here once.
 
 Inputs are drawn as in training (:func:`sandreg.encoding.render_input`) but incrementally:
 the map is drawn once, and each pair only paints its two goal discs into a copy, inside a
 small window (byte-identical to ``render_input``; tested).
 
-**Lengths.** By default (``lengths="region"``) a pair's length is not the regression head's
-output but the length of a real path that keeps to the pair's predicted region
-(:func:`region_lengths`): the network decides *which way* round the obstacles the path goes,
-exact geometry measures it.  Measured on the map's own grid (maps up to
-:data:`FULL_RESOLUTION_PIXELS`), the length is a real path's, so never below the exact one;
-when the region holds the shortest path it is usually equal to it or just above, but in a
-wide region the grid search can pass a small obstacle on its other side, which the
-shortening cannot undo (docs/MODEL.md, Lengths from the regions;
-docs/experiments/2026-12-14-region-lengths-ablation.md).  ``lengths="regression"``
-gives the paper's regression head.
+The lengths a predictor returns are the network's own (the regression head's), raised to
+the straight line; how a planner turns the prediction into the lengths it orders the goals
+on (for S&Reg by default: real paths kept to the regions) is the planner's
+(:mod:`sandreg.planners.lengths`).
 """
 
 from __future__ import annotations
@@ -25,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +28,7 @@ from numpy.typing import NDArray
 from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_window
 from sandreg.maps.netframe import NetworkFrame
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.prediction import PairPrediction, RegionStack
+from sandreg.prediction import PairPrediction
 
 
 def at_least_straight(
@@ -46,96 +42,6 @@ def at_least_straight(
     """
     straight = np.hypot(*(np.asarray(b, np.float64) - np.asarray(a, np.float64)).T)
     return np.maximum(np.asarray(lengths, dtype=np.float64), straight)
-
-
-LENGTH_SOURCES = ("region", "regression")
-"""Where a :class:`NetworkPairPredictor`'s lengths come from (see the module docstring)."""
-
-
-def check_lengths(lengths: str) -> str:
-    """``lengths`` when it is one of :data:`LENGTH_SOURCES`, else ValueError naming them."""
-    if lengths not in LENGTH_SOURCES:
-        raise ValueError(f"lengths must be one of {', '.join(LENGTH_SOURCES)}, got {lengths!r}")
-    return lengths
-
-
-REGION_THRESHOLD = 0.5
-"""Region probability from which a pixel belongs to the region a length's path keeps to."""
-
-
-def region_lengths(
-    occupied: NDArray[np.bool_],
-    regions: RegionStack | Sequence[NDArray[np.generic]] | NDArray[np.generic],
-    pts: NDArray[np.float64],
-    *,
-    threshold: float = REGION_THRESHOLD,
-    radius: float = GOAL_RADIUS_PX,
-) -> NDArray[np.float64]:
-    """For each pair, the length of a real path that keeps to its region; NaN where the map
-    does not join the pair (or an end point is not free).
-
-    Args:
-        occupied: ``(H, W)`` the map to measure on.
-        regions: ``K`` region probabilities, each ``(H, W)``, or ``(R, R)`` with ``R``
-            dividing a square map's side (enlarged by nearest neighbour); uint8 means
-            probability times 255.
-        pts: ``(K, 2, 2)`` the pairs, in ``occupied``'s pixels.
-        threshold: region probability from which a pixel is in the region.
-        radius: the goal discs added to each region (pixels of ``occupied``).
-
-    The path is :func:`sandreg.geometry.regions.region_path`'s: A* that keeps to the region
-    plus the two goal discs (leaving it only where it misses a passage), guided by the exact
-    free-space grid distances to the pair's second goal, pulled taut against the map's
-    obstacles.  The pairs are taken goal by goal, so each goal's distances are computed once
-    and held only while its pairs are measured; a pair's length does not depend on the other
-    pairs asked with it.  The goals' groups of pairs run on as many threads as the process
-    has cores (the kernels release the GIL), each thread with its own search arrays: the
-    lengths are the same, bit for bit, as one thread's.
-    """
-    import threading
-
-    from sandreg.geometry.oracle import in_chunks
-    from sandreg.geometry.regions import RegionPaths
-    from sandreg.geometry.segments import path_length
-
-    occ = np.asarray(occupied, dtype=bool)
-    pts = np.asarray(pts, dtype=np.float64)
-    out = np.full(len(pts), np.nan)
-    order = np.lexsort((pts[:, 1, 1], pts[:, 1, 0]))  # pairs sharing a second goal together
-    second = pts[order, 1]
-    firsts = np.flatnonzero(np.r_[True, np.any(second[1:] != second[:-1], axis=1)])
-    bounds = np.r_[firsts, len(order)]  # group g: order[bounds[g]:bounds[g + 1]]
-    local = threading.local()
-
-    def run(lo: int, hi: int) -> None:
-        search = getattr(local, "search", None)
-        if search is None:  # one per thread: its scratch arrays and its goal's distances
-            search = local.search = RegionPaths(occ)
-        for k in order[bounds[lo] : bounds[hi]]:
-            a, b = pts[k]
-            p = np.asarray(regions[k])
-            mask = p >= (threshold * 255.0 if p.dtype == np.uint8 else threshold)
-            if mask.shape != occ.shape:
-                f = occ.shape[0] // mask.shape[0]
-                if mask.shape[0] != mask.shape[1] or occ.shape != (f * mask.shape[0],) * 2:
-                    raise ValueError(
-                        f"region shape {mask.shape} does not fit the map's {occ.shape}"
-                    )
-                mask = np.repeat(np.repeat(mask, f, axis=0), f, axis=1)
-            for centre in (a, b):
-                rs, cs, disc = disc_window(occ.shape, centre, radius)
-                mask[rs, cs] |= disc
-            path = search.path(mask, a, b, exact_heuristic=True)
-            if path is not None:
-                out[k] = path_length(path)
-
-    in_chunks(run, len(firsts), per_thread=8, min_per_thread=1)  # a goal's group: ms each
-    return out
-
-
-FULL_RESOLUTION_PIXELS = 512 * 512
-"""Maps of at most this many pixels have their region lengths measured on their own grid;
-larger ones in the network frame (see :meth:`NetworkPairPredictor.predict_pairs`)."""
 
 
 _START_RGB = (255, 0, 0)
@@ -196,44 +102,37 @@ class NetRegions:
 
 
 class NetworkPairPredictor:
-    """A :class:`~sandreg.prediction.PairPredictor` around a batch forward pass.
-
-    Subclasses implement :meth:`forward`: ``(B, 3, S, S)`` float32 inputs in [0, 1] ->
-    region probabilities ``(B, R, R)`` (any square resolution ``R``) and lengths ``(B,)``
-    normalised by the input's diagonal ``S * sqrt(2)``.
+    """A :class:`~sandreg.prediction.PairPredictor` for the S&Reg network, on a backend.
 
     Args:
-        input_size: ``S``, the network's side.
+        backend: what runs the network's graph (:mod:`sandreg.models.backends`): drawn
+            ``(B, 3, S, S)`` uint8 inputs -> ``region`` probabilities ``(B, 1, R, R)`` (any
+            square resolution ``R`` dividing ``S``) and ``length`` ``(B,)`` normalised by
+            the input's diagonal ``S * sqrt(2)``.
         batch_size: pairs per forward pass (bounds memory).
-        lengths: ``region`` (default) or ``regression`` (see the module docstring).
     """
 
-    name = "network"
+    kind = "sreg"
 
-    def __init__(self, input_size: int, batch_size: int = 16, lengths: str = "region") -> None:
+    def __init__(self, backend: Any, *, batch_size: int = 8) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        self.input_size = int(input_size)
+        self.backend = backend
+        self.input_size = int(backend.input_size)
         self.batch_size = int(batch_size)
-        self.lengths = check_lengths(lengths)
 
-    def forward(self, x: NDArray[np.float32]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
-        raise NotImplementedError
+    @property
+    def name(self) -> str:
+        """The runtime the network runs in (``openvino``, ``onnx``, ``torch``)."""
+        return str(self.backend.name)
 
     def forward_uint8(
         self, x: NDArray[np.uint8]
-    ) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
-        """:meth:`forward` on drawn ``uint8`` inputs (``x / 255``); a runtime that scales
-        the inputs itself overrides this and saves the float copy."""
-        return self.forward(x.astype(np.float32) / np.float32(255.0))
-
-    def using(self, lengths: str) -> NetworkPairPredictor:
-        """This predictor with its lengths from ``lengths``, sharing the loaded network."""
-        import copy
-
-        other = copy.copy(self)
-        other.lengths = check_lengths(lengths)
-        return other
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Region probabilities ``(B, R, R)`` and normalised lengths ``(B,)`` for drawn inputs."""
+        out = self.backend.forward(x)
+        region, length = out["region"], out["length"]
+        return region[:, 0].copy(), np.asarray(length, dtype=np.float32).reshape(-1)
 
     def _batches(self, n: int) -> Iterator[tuple[int, int]]:
         for i in range(0, n, self.batch_size):
@@ -258,15 +157,8 @@ class NetworkPairPredictor:
         return regions, lengths
 
     def predict_pairs(self, occupancy: OccupancyMap, pairs: NDArray[np.float64]) -> PairPrediction:
-        """Lengths (map pixels) and regions (map grid) for ``(K, 2, 2)`` goal pairs.
-
-        With ``lengths="region"`` a length is that of a real path that keeps to the pair's
-        region (:func:`region_lengths`), measured on the map's own grid when it has at most
-        :data:`FULL_RESOLUTION_PIXELS` pixels, else in the network frame (where gaps
-        narrower than about ``1 / scale + 1`` map pixels are closed, so lengths through them
-        come out long); a pair that is not joined keeps the regression head's length.  A
-        length is never below its pair's straight-line distance (:func:`at_least_straight`).
-        """
+        """The network's lengths (map pixels, raised to the straight line) and regions (on
+        the map's grid, held in the network frame) for ``(K, 2, 2)`` goal pairs."""
         pts = pairs_array(pairs)
         t0 = time.perf_counter()
         size = self.input_size
@@ -293,17 +185,8 @@ class NetworkPairPredictor:
             infer_s += t3 - t2
         if regions is None:
             regions = np.empty((0, size, size), dtype=np.uint8)
-        timings = {"render": render_s, "inference": infer_s}
-        return finish_prediction(
-            occupancy,
-            frame,
-            renderer.occupied,
-            pts,
-            net_pts,
-            regions,
-            lengths,
-            self.lengths,
-            timings,
+        return network_prediction(
+            occupancy, frame, net_pts, regions, lengths, {"render": render_s, "inference": infer_s}
         )
 
 
@@ -315,38 +198,17 @@ def pairs_array(pairs: NDArray[np.float64]) -> NDArray[np.float64]:
     return pts
 
 
-def finish_prediction(
+def network_prediction(
     occupancy: OccupancyMap,
     frame: NetworkFrame,
-    net_occupied: NDArray[np.bool_],
-    pts: NDArray[np.float64],
     net_pts: NDArray[np.float64],
     regions: NDArray[np.uint8],
     lengths: NDArray[np.float64],
-    source: str,
     timings: dict[str, float],
 ) -> PairPrediction:
     """A :class:`PairPrediction` from network-frame regions ``(K, R, R)`` (uint8,
-    probability x 255) and lengths ``(K,)`` (network pixels): the lengths raised to the
-    straight line and, with ``source="region"``, replaced by those of real paths kept to
-    the regions (see :meth:`NetworkPairPredictor.predict_pairs`); ``net_pts`` are ``pts`` in
-    the network frame."""
+    probability x 255) and lengths ``(K,)`` (network pixels, raised to the straight line
+    and taken to the map's pixels); ``net_pts`` are the pairs in the network frame."""
     held = NetRegions(NetworkFrame.fit(occupancy.shape, regions.shape[-1]), regions)
     map_lengths = frame.lengths_to_map(at_least_straight(lengths, net_pts[:, 0], net_pts[:, 1]))
-    from_region = np.zeros(len(pts), dtype=bool)
-    if source == "region":  # all pairs at once: the goals they share are reused
-        t4 = time.perf_counter()
-        if occupancy.occupied.size <= FULL_RESOLUTION_PIXELS:
-            radius = GOAL_RADIUS_PX / frame.scale
-            geo = region_lengths(occupancy.occupied, held, pts, radius=max(radius, 1.0))
-        else:
-            geo = frame.lengths_to_map(region_lengths(net_occupied, regions, net_pts))
-        from_region = np.isfinite(geo)
-        map_lengths[from_region] = at_least_straight(geo, pts[:, 0], pts[:, 1])[from_region]
-        timings["lengths"] = time.perf_counter() - t4
-    return PairPrediction(
-        lengths=map_lengths,
-        regions=held,
-        timings=timings,
-        from_region=from_region if source == "region" else None,
-    )
+    return PairPrediction(lengths=map_lengths, regions=held, timings=timings, frame=frame)

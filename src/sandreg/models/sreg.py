@@ -214,3 +214,10 @@ class SRegNet(nn.Module):
 
     def n_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+def graph_outputs(model: SRegNet, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The network's output as its graph's named outputs (``region`` ``(B, 1, S, S)``
+    probabilities, ``length`` ``(B,)`` normalised): what the torch backend returns."""
+    out = model(x)
+    return {"region": out.region, "length": out.length}

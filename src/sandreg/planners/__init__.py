@@ -2,6 +2,7 @@
 
 from sandreg.planners.api import plan_tour
 from sandreg.planners.base import (
+    DEFAULT_PLANNER,
     PLANNERS,
     LegRecord,
     MultiGoalPlanner,
@@ -21,6 +22,7 @@ PLANNERS.add_lazy("sreg", "sandreg.planners.sreg:SRegPlanner")
 PLANNERS.add_lazy("sreg-field", "sandreg.planners.sreg:SRegFieldPlanner")
 
 __all__ = [
+    "DEFAULT_PLANNER",
     "PLANNERS",
     "LegRecord",
     "MultiGoalPlanner",

@@ -6,6 +6,8 @@ import dataclasses
 import inspect
 import itertools
 import os
+import types
+import typing
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -17,6 +19,9 @@ from sandreg.errors import OptionError
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.registry import Registry
+
+DEFAULT_PLANNER = "sreg"
+"""The planner of :func:`sandreg.plan_tour` and ``sandreg plan`` when none is named."""
 
 TIMING_STAGES = ("distances", "tour", "paths")
 SCHEMA = "sandreg.tour/2"
@@ -75,6 +80,38 @@ def _finite_or_none(v: float) -> float | None:
 
 
 @dataclass(frozen=True)
+class LearnedInfo:
+    """What a learned planner (``sreg``, ``sreg-field``) predicted and used.
+
+    Attributes:
+        model: the kind of network (``sreg``, ``field``).
+        runtime: what ran it (``openvino``, ``onnx``, ``torch``, or a predictor's name).
+        lengths: the length strategy the first tour was solved on (``region``,
+            ``regression``; :mod:`sandreg.planners.lengths`).
+        predicted: ``(M, M)`` those lengths (pixels).
+        measured_pairs: how many of them are real paths' lengths (not the network's).
+        leg_regions: ``(a, b, region)`` per leg of the tour: the ``(H, W)`` bool mask its
+            samples were drawn in.
+    """
+
+    model: str
+    runtime: str
+    lengths: str
+    predicted: NDArray[np.float64]
+    measured_pairs: int = 0
+    leg_regions: list[tuple[int, int, NDArray[np.bool_]]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Forest:
+    """A space-filling forest's trees: ``nodes`` ``(N, 2)`` points and ``parents`` ``(N,)``
+    (-1 at the roots, the goals)."""
+
+    nodes: NDArray[np.float64]
+    parents: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
 class TourResult:
     """What every multi-goal planner returns.
 
@@ -97,7 +134,8 @@ class TourResult:
             without them (it avoids missing pairs where it can; see ``missing_pairs``).
         leg_records: one :class:`LegRecord` per leg of ``order`` that the planner built.
         variant: the planner's variant (for example ``"refined"`` or ``"raw"``), or "".
-        extras: planner-specific data (for example predicted regions) for pictures.
+        learned: what a learned planner predicted and used (:class:`LearnedInfo`), else None.
+        forest: a space-filling forest's trees (:class:`Forest`), else None.
     """
 
     planner: str
@@ -116,7 +154,8 @@ class TourResult:
     complete_weights: bool = True
     leg_records: list[LegRecord] = field(default_factory=list)
     variant: str = ""
-    extras: dict[str, Any] = field(default_factory=dict, repr=False)
+    learned: LearnedInfo | None = field(default=None, repr=False)
+    forest: Forest | None = field(default=None, repr=False)
 
     def replace(self, **changes: Any) -> TourResult:
         return dataclasses.replace(self, **changes)
@@ -195,39 +234,60 @@ def check_options(
     factory: Callable[..., Any], options: dict[str, Any], *, what: str
 ) -> dict[str, Any]:
     """``options`` checked against the factory's signature: every name must exist, and every
-    value must have the annotated kind (bool, int, float, or text; a whole float such as
-    2000.0 is taken as an int).  Returns the options with such ints converted."""
+    value must have the annotated kind (bool, int, float, or text: ``str`` or
+    ``os.PathLike``; a whole float such as 2000.0 is taken as an int, a bool is not an int),
+    and may be None only where the annotation allows it.  Options of other annotated types
+    are passed on unchecked.  Returns the options with such ints converted.
+
+    Raises:
+        OptionError: an unknown name, or a value of the wrong kind.
+    """
     known = planner_options(factory)
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise OptionError(
             f"{what} has no option {unknown[0]!r}; its options are: {', '.join(known)}"
         )
-    annotations = {k: str(p.annotation) for k, p in inspect.signature(factory).parameters.items()}
-    return {k: _check_kind(what, k, v, annotations.get(k, "")) for k, v in options.items()}
+    try:
+        params = inspect.signature(factory, eval_str=True).parameters
+    except NameError as exc:  # a planner's bug, not the user's: say so
+        raise TypeError(f"{what}: cannot resolve the annotations of its options: {exc}") from exc
+    return {
+        k: _check_kind(what, k, v, _kinds(params[k].annotation) if k in params else set())
+        for k, v in options.items()
+    }
 
 
-def _check_kind(what: str, name: str, value: Any, annotation: str) -> Any:
-    kinds = {part.strip() for part in annotation.replace("'", "").split("|")}
+def _kinds(annotation: Any) -> set[Any]:
+    """The members of an annotation: ``{int, NoneType}`` for ``int | None``, ``{os.PathLike}``
+    for ``os.PathLike[str]``; empty for a parameter without one."""
+    if annotation is inspect.Parameter.empty:
+        return set()
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        return set().union(*(_kinds(a) for a in typing.get_args(annotation)))
+    return {typing.get_origin(annotation) or annotation}
+
+
+def _check_kind(what: str, name: str, value: Any, kinds: set[Any]) -> Any:
     if value is None:
-        if "None" in kinds:
+        if type(None) in kinds:
             return value
         raise OptionError(f"{what}: option {name!r} cannot be none")
-    if "bool" in kinds:
+    if bool in kinds:
         if isinstance(value, bool):
             return value
         raise OptionError(f"{what}: option {name!r} must be true or false, got {value!r}")
-    if "int" in kinds:
-        if isinstance(value, float) and value.is_integer() and not isinstance(value, bool):
+    if int in kinds:
+        if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, int) and not isinstance(value, bool):
             return value
         raise OptionError(f"{what}: option {name!r} must be an integer, got {value!r}")
-    if "float" in kinds:
+    if float in kinds:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return value
         raise OptionError(f"{what}: option {name!r} must be a number, got {value!r}")
-    if kinds & {"str", "os.PathLike[str]"}:
+    if kinds & {str, os.PathLike}:
         if isinstance(value, (str, os.PathLike)):
             return value
         raise OptionError(f"{what}: option {name!r} must be text, got {value!r}")
@@ -276,6 +336,37 @@ def _pair_names(pairs: Iterable[tuple[int, int]]) -> str:
     return ", ".join(f"{a}-{b}" for a, b in pairs)
 
 
+def _tour_legs(
+    order: list[int],
+    legs: Mapping[tuple[int, int], NDArray[np.float64]],
+    records: Mapping[tuple[int, int], LegRecord],
+) -> tuple[list[NDArray[np.float64]], list[LegRecord], list[tuple[int, int]]]:
+    """The legs of ``order`` in its direction (a leg found as ``(b, a)`` walked backwards),
+    their records (made from the polyline where none was given; kept for a leg that was
+    tried and failed), and the pairs whose legs are absent."""
+    leg_list, recs, absent = [], [], []
+    for a, b in itertools.pairwise(order):
+        rec = None
+        if (a, b) in legs:
+            leg = legs[(a, b)]
+            rec = records.get((a, b))
+        elif (b, a) in legs:
+            leg = legs[(b, a)][::-1].copy()
+            rec = records.get((b, a))
+            rec = rec.reversed() if rec is not None else None
+        else:
+            absent.append((min(a, b), max(a, b)))
+            if (a, b) in records:  # a leg that was tried and failed
+                recs.append(records[(a, b)])
+            elif (b, a) in records:
+                recs.append(records[(b, a)].reversed())
+            continue
+        leg_list.append(leg)
+        c = path_length(leg)
+        recs.append(rec if rec is not None else LegRecord(a, b, cost=c, raw_cost=c))
+    return leg_list, recs, absent
+
+
 def assemble_tour(
     name: str,
     goals: NDArray[np.float64],
@@ -313,26 +404,7 @@ def assemble_tour(
     missing = [(i, j) for i, j in itertools.combinations(range(m), 2) if not finite[i, j]]
     timings = dict(timings)
     timings.setdefault("total", sum(timings.values()))
-    leg_list, recs, absent = [], [], []
-    for a, b in itertools.pairwise(order):
-        rec = None
-        if (a, b) in legs:
-            leg = legs[(a, b)]
-            rec = records.get((a, b)) if records else None
-        elif (b, a) in legs:
-            leg = legs[(b, a)][::-1].copy()
-            rec = records.get((b, a)) if records else None
-            rec = rec.reversed() if rec is not None else None
-        else:
-            absent.append((min(a, b), max(a, b)))
-            if records and (a, b) in records:  # a leg that was tried and failed
-                recs.append(records[(a, b)])
-            elif records and (b, a) in records:
-                recs.append(records[(b, a)].reversed())
-            continue
-        leg_list.append(leg)
-        c = path_length(leg)
-        recs.append(rec if rec is not None else LegRecord(a, b, cost=c, raw_cost=c))
+    leg_list, recs, absent = _tour_legs(order, legs, records or {})
     notes = [note] if note else []
     if missing:
         notes.append(

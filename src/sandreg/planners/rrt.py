@@ -327,6 +327,17 @@ def _as_point(p: ArrayLike, what: str) -> NDArray[np.float64]:
     return np.round(a * FIXED_SCALE) / FIXED_SCALE
 
 
+def _query_points(
+    occupancy: OccupancyMap, start: ArrayLike, goal: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``start`` and ``goal`` on the fixed-point grid, each checked to be a free point."""
+    s, g = _as_point(start, "start"), _as_point(goal, "goal")
+    for p, what in ((s, "start"), (g, "goal")):
+        if not occupancy.contains(p)[0] or not occupancy.point_free(p):
+            raise GoalError(f"{what} ({p[0]:g}, {p[1]:g}) is outside the map or in an obstacle")
+    return s, g
+
+
 class RRT:
     """Rapidly-exploring random tree; stops at the first feasible path.
 
@@ -379,65 +390,35 @@ class RRT:
         """
         t0 = time.perf_counter()
         budget = budget or Budget()
-        s, g = _as_point(start, "start"), _as_point(goal, "goal")
-        for p, what in ((s, "start"), (g, "goal")):
-            if not occupancy.contains(p)[0] or not occupancy.point_free(p):
-                raise GoalError(f"{what} ({p[0]:g}, {p[1]:g}) is outside the map or in an obstacle")
+        s, g = _query_points(occupancy, start, goal)
         if sampler is None:
             sampler = GoalBiasedSampler(UniformSampler(occupancy), g, self.goal_bias)
-        query_sampler = sampler
-        sampler_name, fell_back = sampler.name, bool(sampler.fell_back)
-        cap = budget.max_samples + 1
-        nodes = np.zeros((cap, 2))
-        nodes[0] = s
-        parent = np.full(cap, -1, dtype=np.int64)
-        empty = (np.zeros((1, 2)), np.full(1, -1, dtype=np.int64))
+        name, fell_back = sampler.name, bool(sampler.fell_back)
         if occupancy.component_of(s) != occupancy.component_of(g):
-            return PlanResult(
-                False,
-                np.empty((0, 2)),
-                math.inf,
-                0,
-                1,
-                time.perf_counter() - t0,
-                nodes[:1].copy(),
-                empty[1],
-                reason="goal unreachable: start and goal lie in different free components",
-                sampler=sampler_name,
-                fell_back=fell_back,
-            )
-        if occupancy.segment_free(s, g):
-            path = np.stack([s, g])
-            return PlanResult(
-                True,
-                path,
-                path_length(path),
-                0,
-                1,
-                time.perf_counter() - t0,
-                *empty,
-                first_solution_samples=0,
-                first_solution_cost=path_length(path),
-                first_solution_time_s=0.0,
-                sampler=sampler_name,
-                fell_back=fell_back,
-            )
-        samples = query_sampler.draw(rng, budget.max_samples)
-        cost = np.zeros(cap)
-        first_child = np.full(cap, -1, dtype=np.int64)
-        next_sib = np.full(cap, -1, dtype=np.int64)
-        near = np.empty(cap, dtype=np.int64)
-        stack = np.empty(cap, dtype=np.int64)
-        meta_i = np.array([1, -1, -1, 0, 0], dtype=np.int64)
-        meta_f = np.array([math.inf])
-        gamma = self.radius_gamma(occupancy)
-        occ = occupancy.occupied
-        i = 0
-        first_time = math.nan
-        reason = ""
-        arrays = (nodes, parent, cost, first_child, next_sib, near, stack, meta_i, meta_f)
-        params = (float(g[0]), float(g[1]), self.step_size, gamma, self.star, FIXED_SCALE)
-        grow = _Grower(occ, samples, arrays, params)
+            outcome = _Outcome.unreachable(s)
+        elif occupancy.segment_free(s, g):
+            outcome = _Outcome.straight(s, g)
+        else:
+            samples = sampler.draw(rng, budget.max_samples)
+            outcome = self._grow_tree(occupancy, s, g, samples, budget, t0)
+        return outcome.result(time.perf_counter() - t0, sampler=name, fell_back=fell_back)
+
+    def _grow_tree(
+        self,
+        occupancy: OccupancyMap,
+        s: NDArray[np.float64],
+        g: NDArray[np.float64],
+        samples: NDArray[np.float64],
+        budget: Budget,
+        t0: float,
+    ) -> _Outcome:
+        """Grow the tree from ``s`` over ``samples`` until the goal is reached (RRT), the
+        samples are spent, or the time limit (counted from ``t0``) passes."""
+        tree = _Tree(budget.max_samples + 1, s)
+        params = (float(g[0]), float(g[1]), self.step_size, self.radius_gamma(occupancy))
+        grow = _Grower(occupancy.occupied, samples, tree.arrays, (*params, self.star, FIXED_SCALE))
+        meta_i = tree.meta_i
+        i, first_time, stopped = 0, math.nan, ""
         while i < budget.max_samples:
             i = grow(i, min(i + self.chunk, budget.max_samples))
             if meta_i[_FIRST_IT] >= 0 and math.isnan(first_time):
@@ -445,44 +426,113 @@ class RRT:
             if meta_i[_DONE]:
                 break
             if budget.time_limit_s is not None and time.perf_counter() - t0 > budget.time_limit_s:
-                reason = "time limit"
+                stopped = "time limit"
                 break
-        n = int(meta_i[_N])
-        gp = int(meta_i[_GOAL_PARENT])
-        elapsed = time.perf_counter() - t0
-        tree = (nodes[:n].copy(), parent[:n].copy())
-        if gp < 0:
-            why = reason or f"no path found within {budget.max_samples} samples"
-            return PlanResult(
-                False,
-                np.empty((0, 2)),
-                math.inf,
-                i,
-                n,
-                elapsed,
-                *tree,
-                reason=why,
-                rewires=int(meta_i[_REWIRES]),
-                sampler=sampler_name,
-                fell_back=fell_back,
-            )
-        chain = [gp]
-        while parent[chain[-1]] >= 0:
-            chain.append(int(parent[chain[-1]]))
-        path = np.vstack([nodes[chain[::-1]], g[None]])
+        nodes, parents = tree.grown()
+        rewires = int(meta_i[_REWIRES])
+        goal_parent = int(meta_i[_GOAL_PARENT])
+        if goal_parent < 0:
+            why = stopped or f"no path found within {budget.max_samples} samples"
+            return _Outcome(None, why, i, nodes, parents, rewires=rewires)
+        first = (int(meta_i[_FIRST_IT]), float(tree.meta_f[0]), first_time)
+        path = np.vstack([nodes[_chain_to_root(parents, goal_parent)], g[None]])
+        return _Outcome(path, "", i, nodes, parents, first, rewires)
+
+
+class _Tree:
+    """The node arrays of one query's tree, for ``capacity`` nodes, rooted at ``root``; the
+    C loop fills them in place (``meta_i`` counts nodes and records the goal's parent)."""
+
+    def __init__(self, capacity: int, root: NDArray[np.float64]) -> None:
+        self.nodes = np.zeros((capacity, 2))
+        self.nodes[0] = root
+        self.parent = np.full(capacity, -1, dtype=np.int64)
+        self.cost = np.zeros(capacity)
+        self.first_child = np.full(capacity, -1, dtype=np.int64)
+        self.next_sib = np.full(capacity, -1, dtype=np.int64)
+        self.near = np.empty(capacity, dtype=np.int64)
+        self.stack = np.empty(capacity, dtype=np.int64)
+        self.meta_i = np.array([1, -1, -1, 0, 0], dtype=np.int64)
+        self.meta_f = np.array([math.inf])
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """In the order :class:`_Grower` takes them."""
+        return (
+            self.nodes,
+            self.parent,
+            self.cost,
+            self.first_child,
+            self.next_sib,
+            self.near,
+            self.stack,
+            self.meta_i,
+            self.meta_f,
+        )
+
+    def grown(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Copies of the nodes ``(K, 2)`` and parents ``(K,)`` grown so far."""
+        n = int(self.meta_i[_N])
+        return self.nodes[:n].copy(), self.parent[:n].copy()
+
+
+def _chain_to_root(parents: NDArray[np.int64], k: int) -> list[int]:
+    """The node indices from the root down to node ``k``."""
+    chain = [k]
+    while parents[chain[-1]] >= 0:
+        chain.append(int(parents[chain[-1]]))
+    return chain[::-1]
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """How a query ended: the path (None when none was found) or why not, and the tree.
+
+    Attributes:
+        first_solution: ``(samples, cost, time_s)`` when the first feasible path appeared.
+    """
+
+    path: NDArray[np.float64] | None
+    reason: str
+    samples: int
+    tree_nodes: NDArray[np.float64]
+    tree_parents: NDArray[np.int64]
+    first_solution: tuple[int, float, float] = (-1, math.inf, math.nan)
+    rewires: int = 0
+
+    @classmethod
+    def unreachable(cls, s: NDArray[np.float64]) -> _Outcome:
+        """Start and goal in different free components: no samples drawn, the tree its root."""
+        why = "goal unreachable: start and goal lie in different free components"
+        return cls(None, why, 0, s[None].copy(), np.full(1, -1, dtype=np.int64))
+
+    @classmethod
+    def straight(cls, s: NDArray[np.float64], g: NDArray[np.float64]) -> _Outcome:
+        """The straight segment is free: it is the path, found with no samples and no tree
+        (a placeholder node at the origin)."""
+        path = np.stack([s, g])
+        no_tree = (np.zeros((1, 2)), np.full(1, -1, dtype=np.int64))
+        return cls(path, "", 0, *no_tree, first_solution=(0, path_length(path), 0.0))
+
+    def result(self, time_s: float, *, sampler: str, fell_back: bool) -> PlanResult:
+        """The :class:`PlanResult` of this outcome (the one place one is made)."""
+        found = self.path is not None
+        samples, cost, first_time = self.first_solution
         return PlanResult(
-            True,
-            path,
-            path_length(path),
-            i,
-            n,
-            elapsed,
-            *tree,
-            first_solution_samples=int(meta_i[_FIRST_IT]),
-            first_solution_cost=float(meta_f[0]),
+            found,
+            self.path if self.path is not None else np.empty((0, 2)),
+            path_length(self.path) if self.path is not None else math.inf,
+            self.samples,
+            len(self.tree_nodes),
+            time_s,
+            self.tree_nodes,
+            self.tree_parents,
+            reason=self.reason,
+            first_solution_samples=samples,
+            first_solution_cost=cost,
             first_solution_time_s=first_time,
-            rewires=int(meta_i[_REWIRES]),
-            sampler=sampler_name,
+            rewires=self.rewires,
+            sampler=sampler,
             fell_back=fell_back,
         )
 

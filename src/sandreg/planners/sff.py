@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 from sandreg._native import F64, I64, PTR, contiguous, fn, grid_arg
 from sandreg.geometry.segments import FIXED_SCALE
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.planners.base import TourResult, assemble_tour, register_planner, stitch
+from sandreg.planners.base import Forest, TourResult, assemble_tour, register_planner, stitch
 from sandreg.planners.rrt import MAX_SAMPLES, _buf
 from sandreg.tsp import solve_tour
 from sandreg.tsp.solvers import TOUR_METHODS
@@ -157,6 +158,32 @@ class SpaceFillingForest:
         self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
     ) -> TourResult:
         t0 = time.perf_counter()
+        grown = self._grow(occupancy, goals, rng)
+        weights, legs = _routes(grown)  # inf where no route through the forest exists
+        t1 = time.perf_counter()
+        tour = solve_tour(weights, self.tour_method)
+        t2 = time.perf_counter()
+        timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
+        m = len(goals)
+        direct = int(np.isfinite(grown.edge_cost[np.triu_indices(m, 1)]).sum())
+        note = (
+            f"{direct} of {m * (m - 1) // 2} pairs connected directly, {len(grown.nodes)} "
+            f"nodes; stopped: budget of {self.max_samples} samples spent"
+            + (
+                f" (the frontier died and was reopened {grown.reopenings} times)"
+                if grown.reopenings
+                else ""
+            )
+        )
+        res = assemble_tour(
+            self.name, goals, weights, tour.order, legs, timings, samples=grown.samples, note=note
+        )
+        return res.replace(forest=Forest(grown.nodes, grown.parents))
+
+    def _grow(
+        self, occupancy: OccupancyMap, goals: NDArray[np.float64], rng: np.random.Generator
+    ) -> _Grown:
+        """One tree per goal, grown over the whole budget of samples."""
         m = len(goals)
         cap = m + self.max_samples
         nodes = np.zeros((cap, 2))
@@ -164,29 +191,18 @@ class SpaceFillingForest:
         tree = np.full(cap, -1, dtype=np.int64)
         tree[:m] = np.arange(m)
         parent = np.full(cap, -1, dtype=np.int64)
-        cost = np.zeros(cap)
-        fails = np.zeros(cap, dtype=np.int64)
         open_list = np.zeros(cap, dtype=np.int64)
         open_list[:m] = np.arange(m)
         meta = np.array([m, m, 0], dtype=np.int64)
-        edge_cost = np.full((m, m), np.inf)
-        edge_a = np.full((m, m), -1, dtype=np.int64)
-        edge_b = np.full((m, m), -1, dtype=np.int64)
-        # goals that see each other directly are connected from the start
-        for i, j in itertools.combinations(range(m), 2):
-            d = math.dist(goals[i], goals[j])
-            if d <= self.connect and occupancy.segment_free(goals[i], goals[j]):
-                edge_cost[i, j] = edge_cost[j, i] = d
-                edge_a[i, j], edge_b[i, j], edge_a[j, i], edge_b[j, i] = i, j, j, i
-        rand = rng.random((self.max_samples, 2))
+        edge_cost, edge_a, edge_b = self._visible_pairs(occupancy, goals)
         used = _sff_grow(
             occupancy.occupied,
-            rand,
+            rng.random((self.max_samples, 2)),
             nodes,
             tree,
             parent,
-            cost,
-            fails,
+            np.zeros(cap),  # cost
+            np.zeros(cap, dtype=np.int64),  # fails
             open_list,
             meta,
             edge_cost,
@@ -199,43 +215,70 @@ class SpaceFillingForest:
             FIXED_SCALE,
         )
         n = int(meta[0])
-        nodes, parent = nodes[:n], parent[:n]
+        return _Grown(nodes[:n], parent[:n], edge_cost, edge_a, edge_b, int(used), int(meta[2]))
 
-        def direct_leg(a: int, b: int) -> NDArray[np.float64]:
-            u, v = int(edge_a[a, b]), int(edge_b[a, b])
-            return np.vstack([_root_path(nodes, parent, u)[::-1], _root_path(nodes, parent, v)])
+    def _visible_pairs(
+        self, occupancy: OccupancyMap, goals: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        """The edges between goals that see each other within ``connect_distance``: they are
+        connected from the start.  ``(M, M)`` costs (inf: none) and the nodes they join."""
+        m = len(goals)
+        edge_cost = np.full((m, m), np.inf)
+        edge_a = np.full((m, m), -1, dtype=np.int64)
+        edge_b = np.full((m, m), -1, dtype=np.int64)
+        for i, j in itertools.combinations(range(m), 2):
+            d = math.dist(goals[i], goals[j])
+            if d <= self.connect and occupancy.segment_free(goals[i], goals[j]):
+                edge_cost[i, j] = edge_cost[j, i] = d
+                edge_a[i, j], edge_b[i, j], edge_a[j, i], edge_b[j, i] = i, j, j, i
+        return edge_cost, edge_a, edge_b
 
-        # route pairs without a direct edge through other goals (Floyd-Warshall)
-        dist = edge_cost.copy()
-        np.fill_diagonal(dist, 0.0)
-        nxt = np.where(np.isfinite(dist), np.arange(m)[None, :], -1)
-        for k in range(m):
-            via = dist[:, k : k + 1] + dist[k : k + 1, :]
-            better = via < dist
-            dist = np.where(better, via, dist)
-            nxt = np.where(better, nxt[:, k : k + 1], nxt)
-        legs: dict[tuple[int, int], NDArray[np.float64]] = {}
-        weights = dist  # inf where no route through the forest exists: reported, not filled
-        for a, b in itertools.combinations(range(m), 2):
-            if not np.isfinite(dist[a, b]):
-                continue
-            hops, cur = [], a
-            while cur != b:
-                step = int(nxt[cur, b])
-                hops.append(direct_leg(cur, step))
-                cur = step
-            legs[(a, b)] = stitch(hops)
-        t1 = time.perf_counter()
-        tour = solve_tour(weights, self.tour_method)
-        t2 = time.perf_counter()
-        timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
-        direct = int(np.isfinite(edge_cost[np.triu_indices(m, 1)]).sum())
-        note = (
-            f"{direct} of {m * (m - 1) // 2} pairs connected directly, {n} nodes; stopped: "
-            f"budget of {self.max_samples} samples spent"
-            + (f" (the frontier died and was reopened {int(meta[2])} times)" if meta[2] else "")
-        )
-        res = assemble_tour(
-            self.name, goals, weights, tour.order, legs, timings, samples=int(used), note=note
-        )
-        return res.replace(extras={"tree_nodes": nodes, "tree_parents": parent})
+
+@dataclass(frozen=True)
+class _Grown:
+    """A grown forest: ``nodes`` ``(N, 2)`` and ``parents`` ``(N,)`` (-1 at the goals), and
+    per goal pair ``(M, M)`` the cheapest direct connection: ``edge_cost`` (inf where none)
+    and the nodes it joins, ``edge_a`` in the first goal's tree and ``edge_b`` in the
+    second's; ``samples`` used and how often the frontier was ``reopenings``."""
+
+    nodes: NDArray[np.float64]
+    parents: NDArray[np.int64]
+    edge_cost: NDArray[np.float64]
+    edge_a: NDArray[np.int64]
+    edge_b: NDArray[np.int64]
+    samples: int
+    reopenings: int
+
+    def direct_leg(self, a: int, b: int) -> NDArray[np.float64]:
+        """Goal ``a`` to goal ``b`` through their trees and the edge that joins them."""
+        u, v = int(self.edge_a[a, b]), int(self.edge_b[a, b])
+        up = _root_path(self.nodes, self.parents, u)[::-1]
+        return np.vstack([up, _root_path(self.nodes, self.parents, v)])
+
+
+def _routes(
+    grown: _Grown,
+) -> tuple[NDArray[np.float64], dict[tuple[int, int], NDArray[np.float64]]]:
+    """Pairs without a direct edge routed through other goals (Floyd-Warshall over the
+    direct edges): the ``(M, M)`` route lengths (inf where none: reported, not filled) and
+    the legs by goal pair ``(a, b)``, ``a < b``."""
+    m = len(grown.edge_cost)
+    dist = grown.edge_cost.copy()
+    np.fill_diagonal(dist, 0.0)
+    nxt = np.where(np.isfinite(dist), np.arange(m)[None, :], -1)
+    for k in range(m):
+        via = dist[:, k : k + 1] + dist[k : k + 1, :]
+        better = via < dist
+        dist = np.where(better, via, dist)
+        nxt = np.where(better, nxt[:, k : k + 1], nxt)
+    legs: dict[tuple[int, int], NDArray[np.float64]] = {}
+    for a, b in itertools.combinations(range(m), 2):
+        if not np.isfinite(dist[a, b]):
+            continue
+        hops, cur = [], a
+        while cur != b:
+            step = int(nxt[cur, b])
+            hops.append(grown.direct_leg(cur, step))
+            cur = step
+        legs[(a, b)] = stitch(hops)
+    return dist, legs

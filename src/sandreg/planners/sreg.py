@@ -1,68 +1,118 @@
 """The S&Reg planner (paper Sec. III, Fig. 3): learned lengths order the goals, learned
-regions guide the legs.
+regions guide the legs.  One planner, as named stages, on any pair predictor:
 
-1. **Predict.**  For every one of the M(M-1)/2 goal pairs, the network (any
-   :class:`~sandreg.prediction.PairPredictor`) predicts the shortest-path length and
-   the promising region, on maps of any size (the predictor works through the network frame;
-   planning stays at full resolution).  By default (``lengths="region"``) a pair's length is
-   that of a real path kept to its predicted region (:mod:`sandreg.models.pairs`);
-   ``lengths="regression"`` is the paper's regression head.
-2. **Tour.**  The symmetric matrix of predicted lengths (each raised to at least the
-   straight-line distance, a bound every path obeys) is solved as a TSP (LKH by default).
-3. **Legs.**  Each leg of the tour is an RRT that stops at its first feasible path
-   (step 8 px, at most ``max_samples`` = 2000 samples), sampling with the hybrid sampler of
-   Eq. 12 (k = 0.1): uniformly over the pair's region (probability >= ``threshold``, plus the
-   two goal discs) with probability 1 - k, else goal-biased uniform.
-4. **Fallback.**  A leg that fails within its budget is retried with the region widened
-   (``widen_px``, twice the budget), then with goal-biased uniform sampling
-   (``fallback_samples``), and finally on the grid (:func:`sandreg.geometry.paths.grid_path`,
-   complete).  Every leg that needed one is flagged in its :class:`LegRecord`.
-5. **Refine** (default; ``refine=False`` gives the paper's raw RRT legs and tour): each raw
-   leg is shortened by :func:`sandreg.geometry.paths.shorten_path`, and so is the grid
-   geodesic through the leg's region; the shorter wins (collision-free by the exact checker;
-   the raw cost stays in the leg's record).  Then **tour repair**: the refined legs' costs
-   replace their predictions in the weight matrix, the tour is solved again, the legs a new
-   tour needs are planned the same way, and the cheapest fully planned tour is kept (at most
-   ``repair_rounds`` rounds).  A pair the network got badly wrong (a region through a wall,
-   a length far too short) is thus measured once and then avoided.
+1. **predict.**  For every one of the M(M-1)/2 goal pairs, the network (any
+   :class:`~sandreg.prediction.PairPredictor`: the S&Reg network, ``sreg``; a distance-field
+   network, ``sreg-field``) predicts the shortest-path length and the promising region, on
+   maps of any size (the predictor works through the network frame; planning stays at full
+   resolution).
+2. **lengths.**  The lengths the tour is solved on (:mod:`sandreg.planners.lengths`): by
+   default (``lengths="region"``) a real path kept to each pair's region, whose path is kept;
+   ``lengths="regression"`` is the network's own (the paper's regression head).  Each is at
+   least the straight-line distance, a bound every path obeys.
+3. **tour.**  The symmetric matrix of lengths is solved as a TSP (LKH by default).
+4. **legs.**  Each leg of the tour is an RRT that stops at its first feasible path (step
+   8 px, at most ``max_samples`` = 2000 samples), sampling with the hybrid sampler of Eq. 12
+   (k = 0.1): uniformly over the pair's region (probability >= ``threshold``, plus the two
+   goal discs) with probability 1 - k, else goal-biased uniform.  A region that does not
+   join its goals is first joined (``connect_regions``).  The fallback ladder: a leg that
+   fails within its budget is retried with the region widened (``widen_px``, twice the
+   budget), then with goal-biased uniform sampling (``fallback_samples``), and finally on
+   the grid (:func:`sandreg.geometry.paths.grid_path`, complete).  Every leg that needed
+   one is flagged in its :class:`~sandreg.planners.base.LegRecord`.
+5. **refine** (default; ``refine=False`` gives the paper's raw RRT legs and tour): the
+   shorter of the shortened raw leg and the real path through the leg's region, which
+   finds the region's best way round obstacles the raw leg may have passed on the wrong
+   side.  That region path is the one the lengths stage measured when it did (it is not
+   searched again), else it is searched here, once.
+6. **repair** (with ``refine``): the refined legs' costs replace their lengths in the
+   weight matrix, the tour is solved again, the legs a new tour needs are planned the same
+   way, and the cheapest fully planned tour is kept (at most ``repair_rounds`` rounds).  A
+   pair the network got badly wrong is thus measured once and then avoided.
 
-Timings: ``load`` (the network, only when this call loaded it; not part of ``total``),
-``render``, ``inference``, ``regions`` (a field predictor's bands, ``sreg-field``),
-``lengths`` (region lengths, when the predictor measures them), ``tour``, ``paths``,
-``refine``, ``connect`` and ``total``.
+Timings: ``load`` (the network, only when this call loaded it; not part of ``total``), the
+predictor's stages (``render``, ``inference``, a field predictor's ``regions``),
+``lengths``, ``tour``, ``paths``, ``refine``, ``connect`` and ``total``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import math
 import os
 import threading
 import time
+from collections import defaultdict
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sandreg.geometry.discs import GOAL_RADIUS_PX
+from sandreg.geometry.discs import GOAL_RADIUS_PX, disc_window
 from sandreg.geometry.paths import grid_path, shorten_path
-from sandreg.geometry.regions import connect_region
+from sandreg.geometry.regions import RegionPaths, connect_region
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
-from sandreg.models.field_pairs import BAND_PX, BAND_REL
-from sandreg.planners.base import LegRecord, TourResult, assemble_tour
+from sandreg.planners.base import LearnedInfo, LegRecord, TourResult, assemble_tour
+from sandreg.planners.lengths import LENGTHS, PairLengths, length_strategy
 from sandreg.planners.rrt import RRT, Budget, PlanResult
-from sandreg.planners.sampling import (
-    GoalBiasedSampler,
-    Sampler,
-    UniformSampler,
-    hybrid_sampler,
-)
-from sandreg.prediction import PairPredictor
+from sandreg.planners.sampling import GoalBiasedSampler, Sampler, UniformSampler, hybrid_sampler
+from sandreg.prediction import PairPrediction, PairPredictor
 from sandreg.tsp import solve_tour
-from sandreg.tsp.solvers import TOUR_METHODS
+from sandreg.tsp.solvers import TOUR_METHODS, Tour
+
+
+class StageClock:
+    """Seconds spent per named stage: ``with clock("tour"): ...`` adds to ``clock["tour"]``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[stage] += time.perf_counter() - t0
+
+    def __getitem__(self, stage: str) -> float:
+        return self.seconds.get(stage, 0.0)
+
+
+@dataclass(frozen=True)
+class PairIndex:
+    """The M(M-1)/2 goal pairs ``(i, j)``, ``i < j``, in a fixed order, and their points."""
+
+    goals: NDArray[np.float64]
+    pairs: list[tuple[int, int]] = field(init=False)
+    index: dict[tuple[int, int], int] = field(init=False)
+
+    def __post_init__(self) -> None:
+        pairs = list(itertools.combinations(range(len(self.goals)), 2))
+        object.__setattr__(self, "pairs", pairs)
+        object.__setattr__(self, "index", {p: k for k, p in enumerate(pairs)})
+
+    def of(self, a: int, b: int) -> int:
+        """The index of the unordered pair ``{a, b}``."""
+        return self.index[(min(a, b), max(a, b))]
+
+    def points(self) -> NDArray[np.float64]:
+        """``(K, 2, 2)``: pair k from ``goals[i]`` to ``goals[j]``."""
+        g = self.goals
+        return np.stack([g[[i for i, _ in self.pairs]], g[[j for _, j in self.pairs]]], axis=1)
+
+    def matrix(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The symmetric ``(M, M)`` matrix of per-pair ``values`` (0 on the diagonal)."""
+        m = len(self.goals)
+        out = np.zeros((m, m))
+        for (i, j), v in zip(self.pairs, values):
+            out[i, j] = out[j, i] = v
+        return out
 
 
 @dataclass(frozen=True)
@@ -73,18 +123,20 @@ class _Leg:
 
 
 class SRegPlanner:
-    """S&Reg: the network's lengths for the tour, its regions for the legs.
+    """S&Reg: the network's lengths for the tour, its regions for the legs (module docstring).
 
     Args:
         weights: the network's weights, ``.onnx`` or ``.pt`` (default: the shipped ones).
         device: ``cpu`` or ``cuda`` (``cuda`` runs PyTorch).
-        runtime: ``auto``, ``onnx`` or ``torch`` (see :mod:`sandreg.models.runtime`).
-        batch_size: pairs per forward pass (default: the runtime's).
+        runtime: ``auto``, ``openvino``, ``onnx`` or ``torch`` (:mod:`sandreg.models.runtime`).
+        batch_size: inputs per forward pass (default: the runtime's).
         threads: inference threads (default: the cores this process may use).
-        lengths: ``region`` (default) or ``regression``: where the shipped network's lengths
-            come from (:mod:`sandreg.models.pairs`).
-        predictor: a ready pair predictor; overrides the six options above (reuse one
-            loaded model across plans, or plug in another network).
+        lengths: ``region`` (default) or ``regression`` (:mod:`sandreg.planners.lengths`).
+        predictor: a ready pair predictor; overrides the five options above and the field
+            network's (reuse one loaded model across plans, or plug in another network).
+        band_rel, band_px, join_bands: a field network's band slack and whether a band the
+            fields cut is raised until it joins its goals (``sreg-field`` only; default:
+            :mod:`sandreg.models.field_pairs`'s).
         k: Eq. 12's share of goal-biased samples (0.1 in the paper).
         max_samples: samples per leg (2000 in the paper).
         step_size: RRT extension length (pixels).
@@ -102,6 +154,8 @@ class SRegPlanner:
     """
 
     name = "sreg"
+    model = "sreg"
+    """The kind of network (:mod:`sandreg.models.kinds`) this planner loads."""
 
     def __init__(
         self,
@@ -112,6 +166,9 @@ class SRegPlanner:
         threads: int | None = None,
         lengths: str = "region",
         predictor: PairPredictor | None = None,
+        band_rel: float | None = None,
+        band_px: float | None = None,
+        join_bands: bool | None = None,
         k: float = 0.1,
         max_samples: int = 2000,
         step_size: float = 8.0,
@@ -124,42 +181,53 @@ class SRegPlanner:
         connect_regions: bool = True,
         tour_method: str = "lkh",
     ) -> None:
-        from sandreg.models.pairs import check_lengths
-        from sandreg.models.runtime import resolve_runtime
-
-        check_lengths(lengths)
-        if not 0 <= k <= 1:
-            raise ValueError(f"k must be in [0, 1], got {k}")
-        if not 0 < threshold < 1:
-            raise ValueError(f"threshold must be in (0, 1), got {threshold}")
-        if widen_px is not None and not (widen_px > 0 and math.isfinite(widen_px)):
-            raise ValueError(f"widen_px must be a positive number, got {widen_px}")
-        if batch_size is not None and batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if threads is not None and threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads}")
-        if fallback_samples < 1:
-            raise ValueError(f"fallback_samples must be >= 1, got {fallback_samples}")
+        if lengths not in LENGTHS:
+            raise ValueError(
+                f"lengths must be one of {', '.join(LENGTHS.names())}, got {lengths!r}"
+            )
+        _check_numbers(k, threshold, widen_px, batch_size, threads, fallback_samples, repair_rounds)
         TOUR_METHODS.get(tour_method)
+        self.network_options = self._network_options(band_rel, band_px, join_bands)
         self.budget = Budget(int(max_samples))
         self.fallback_budget = Budget(int(fallback_samples))
         self.rrt = RRT(step_size=step_size, goal_bias=goal_bias)
         self.k, self.goal_bias, self.threshold = float(k), float(goal_bias), float(threshold)
         self.refine = bool(refine)
-        if repair_rounds < 0:
-            raise ValueError(f"repair_rounds must be >= 0, got {repair_rounds}")
         self.repair_rounds = int(repair_rounds)
         self.connect_regions = bool(connect_regions)
         self.widen_px = widen_px
         self.tour_method = tour_method
         self.weights, self.device, self.runtime = weights, device, runtime
-        self.batch_size, self.threads, self.lengths = batch_size, threads, lengths
+        self.batch_size, self.threads = batch_size, threads
+        self.lengths = length_strategy(lengths)
         if predictor is None:
-            resolve_runtime(runtime, device, weights)  # a bad choice fails now, not later
+            from sandreg.models.runtime import resolve_runtime
+
+            resolve_runtime(runtime, device, weights, self.model)  # a bad choice fails now
         elif not isinstance(predictor, PairPredictor):
             raise ValueError(f"predictor must be a PairPredictor, got {type(predictor).__name__}")
         self.predictor = predictor
         self._lock = threading.Lock()
+
+    def _network_options(
+        self, band_rel: float | None, band_px: float | None, join_bands: bool | None
+    ) -> dict[str, Any]:
+        """The options given for the network's pair predictor (the kind's own defaults hold
+        for the rest); one the kind's predictor does not take is refused now."""
+        from sandreg.models.kinds import get_kind
+
+        kind = get_kind(self.model)
+        given = {"band_rel": band_rel, "band_px": band_px, "join": join_bands}
+        given = {k: v for k, v in given.items() if v is not None}
+        for name in given:
+            if name not in kind.predictor_options:
+                shown = {"join": "join_bands"}.get(name, name)
+                raise ValueError(f"{shown} is not an option of the {kind.title} network")
+        for name in ("band_rel", "band_px"):
+            v = given.get(name)
+            if v is not None and not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"{name} must be a number >= 0, got {v}")
+        return given
 
     @property
     def variant(self) -> str:
@@ -175,12 +243,13 @@ class SRegPlanner:
 
             t0 = time.perf_counter()
             self.predictor = load_predictor(
+                self.model,
+                self.runtime,
                 self.weights,
                 device=self.device,
-                runtime=self.runtime,
                 batch_size=self.batch_size,
                 threads=self.threads,
-                lengths=self.lengths,
+                **self.network_options,
             )
             return time.perf_counter() - t0
 
@@ -190,105 +259,68 @@ class SRegPlanner:
     ) -> TourResult:
         load_s = self.load()
         assert self.predictor is not None
-        goals = np.asarray(goals, dtype=np.float64)
-        m = len(goals)
-        pairs = list(itertools.combinations(range(m), 2))
-        pair_index = {p: k for k, p in enumerate(pairs)}
-        pts = np.stack([goals[[i for i, _ in pairs]], goals[[j for _, j in pairs]]], axis=1)
-        pred = self.predictor.predict_pairs(occupancy, pts)
-        t_tour = time.perf_counter()
-        predicted = np.zeros((m, m))
-        straight = np.hypot(*(pts[:, 1] - pts[:, 0]).T)
-        lengths = np.maximum(np.asarray(pred.lengths, dtype=np.float64), straight)
-        for (i, j), d in zip(pairs, lengths):
-            predicted[i, j] = predicted[j, i] = d
-        tour = solve_tour(predicted, self.tour_method)
-        solved_on = predicted  # the matrix the kept tour was solved on (reported)
-        t_paths = time.perf_counter()
-        tour_s, repair_s = t_paths - t_tour, 0.0
-        legs: dict[tuple[int, int], NDArray[np.float64]] = {}
-        records: dict[tuple[int, int], LegRecord] = {}
-        regions: dict[tuple[int, int], NDArray[np.bool_]] = {}
-        samples, refine_s = 0, 0.0
-        input_size = getattr(self.predictor, "input_size", 256)
-        disc_px = GOAL_RADIUS_PX * max(occupancy.shape) / input_size
-        widen = self.widen_px if self.widen_px is not None else 0.08 * occupancy.diagonal
+        clock = StageClock()
+        pairs = PairIndex(np.asarray(goals, dtype=np.float64))
+        points = pairs.points()
+        pred = self.predictor.predict_pairs(occupancy, points)  # stage 1: predict
+        with clock("lengths"):  # stage 2
+            found = self.lengths.lengths(occupancy, points, pred)
+        predicted = pairs.matrix(found.lengths)
+        with clock("tour"):  # stage 3
+            tour = solve_tour(predicted, self.tour_method)
+        legs = _Legs(self, occupancy, pairs, pred, found, predicted, rng, clock)
+        legs.plan(tour.order)  # stages 4 and 5
+        solved_on = predicted
+        if self.refine:  # stage 6
+            tour, solved_on = self._repair(tour, predicted, legs, clock)
+        return self._result(pairs, pred, found, predicted, solved_on, tour, legs, clock, load_s)
 
-        connect_s, connected_legs = 0.0, 0
-
-        def plan_legs(order: list[int]) -> None:
-            nonlocal samples, refine_s, connect_s, connected_legs
-            for a, b in itertools.pairwise(order):
-                if (a, b) in records or (b, a) in records:
-                    continue
-                region = pred.regions[pair_index[(min(a, b), max(a, b))]]
-                if self.connect_regions:
-                    t0 = time.perf_counter()
-                    region, fixed = connect_region(
-                        occupancy.occupied,
-                        region,
-                        goals[a],
-                        goals[b],
-                        threshold=self.threshold,
-                        radius=disc_px,
-                        width=max(2, round(2 * disc_px)),
-                    )
-                    connect_s += time.perf_counter() - t0
-                    connected_legs += fixed
-                leg = self._leg(occupancy, goals, a, b, region, disc_px, widen, rng)
-                samples += leg.record.samples
-                regions[(a, b)] = leg.region
-                records[(a, b)] = leg.record
-                if not len(leg.path):  # no leg at all: reported by assemble_tour
-                    continue
-                path = leg.path
-                if self.refine:
-                    t0 = time.perf_counter()
-                    path = self._refine(occupancy, path, leg.region)
-                    refine_s += time.perf_counter() - t0
-                    records[(a, b)] = dataclasses.replace(leg.record, cost=path_length(path))
-                legs[(a, b)] = path
-                measured[a, b] = measured[b, a] = records[(a, b)].cost
-
-        def cost(order: list[int]) -> float:
-            return float(sum(measured[a, b] for a, b in itertools.pairwise(order)))
-
-        measured = predicted.copy()  # predictions, replaced by measured costs as legs are made
-        plan_legs(tour.order)
-        if self.refine:
-            # tour repair: the tour's legs now carry measured costs; re-solve, plan the legs
-            # a new tour needs, keep the cheapest fully planned tour
-            for _ in range(self.repair_rounds):
-                t0 = time.perf_counter()
-                matrix = measured.copy()
+    def _repair(
+        self, tour: Tour, predicted: NDArray[np.float64], legs: _Legs, clock: StageClock
+    ) -> tuple[Tour, NDArray[np.float64]]:
+        """Tour repair: the tour's legs now carry measured costs; re-solve, plan the legs a
+        new tour needs, keep the cheapest fully planned tour."""
+        solved_on = predicted
+        for _ in range(self.repair_rounds):
+            with clock("tour"):
+                matrix = legs.measured.copy()
                 candidate = solve_tour(matrix, self.tour_method)
-                repair_s += time.perf_counter() - t0
-                fresh = any(
-                    (a, b) not in records and (b, a) not in records
-                    for a, b in itertools.pairwise(candidate.order)
-                )
-                plan_legs(candidate.order)
-                if cost(candidate.order) < cost(tour.order) - 1e-9:
-                    tour, solved_on = candidate, matrix
-                if not fresh:
-                    break
-        t_end = time.perf_counter()
+            fresh = any(not legs.has(a, b) for a, b in itertools.pairwise(candidate.order))
+            legs.plan(candidate.order)
+            if legs.cost(candidate.order) < legs.cost(tour.order) - 1e-9:
+                tour, solved_on = candidate, matrix
+            if not fresh:
+                break
+        return tour, solved_on
+
+    def _result(
+        self,
+        pairs: PairIndex,
+        pred: PairPrediction,
+        found: PairLengths,
+        predicted: NDArray[np.float64],
+        solved_on: NDArray[np.float64],
+        tour: Tour,
+        legs: _Legs,
+        clock: StageClock,
+        load_s: float,
+    ) -> TourResult:
         timings = {
             "render": pred.timings.get("render", 0.0),
             "inference": pred.timings.get("inference", 0.0),
-            # the predictor's other stages (a field predictor's "regions"; "lengths")
             **{k: v for k, v in pred.timings.items() if k not in ("render", "inference")},
-            "tour": tour_s + repair_s,
-            "paths": t_end - t_paths - refine_s - repair_s - connect_s,
-            "refine": refine_s,
         }
+        if found.measured is not None:
+            timings["lengths"] = clock["lengths"]
+        timings.update(tour=clock["tour"], paths=clock["paths"], refine=clock["refine"])
         if self.connect_regions:
-            timings["connect"] = connect_s
+            timings["connect"] = clock["connect"]
         timings["total"] = sum(timings.values())
         if load_s:
             timings["load"] = load_s
-        fallbacks = [r for r in _tour_records(records, tour.order) if r.fallback]
-        note = f"{connected_legs} regions joined by repair" if connected_legs else ""
+        m = len(pairs.goals)
+        fallbacks = [r for r in legs.tour_records(tour.order) if r.fallback]
+        note = f"{legs.joined} regions joined by repair" if legs.joined else ""
         if fallbacks:
             note = (
                 (note + "; " if note else "")
@@ -297,44 +329,40 @@ class SRegPlanner:
             )
         res = assemble_tour(
             self.name,
-            goals,
+            pairs.goals,
             solved_on,
             tour.order,
-            legs,
+            legs.paths,
             timings,
-            records=records,
-            samples=samples,
+            records=legs.records,
+            samples=legs.samples,
             variant=self.variant,
             note=note,
         )
-        tour_legs = [
-            (a, b) if (a, b) in regions else (b, a) for a, b in itertools.pairwise(tour.order)
-        ]
-        return res.replace(
-            extras={
-                "leg_regions": [(a, b, regions[(a, b)]) for a, b in tour_legs],
-                "predicted_lengths": predicted,
-                "predictor": getattr(self.predictor, "name", type(self.predictor).__name__),
-            }
+        learned = LearnedInfo(
+            model=str(getattr(self.predictor, "kind", self.model)),
+            runtime=str(getattr(self.predictor, "name", type(self.predictor).__name__)),
+            lengths=self.lengths.name,
+            predicted=predicted,
+            measured_pairs=int(found.measured.sum()) if found.measured is not None else 0,
+            leg_regions=legs.tour_regions(tour.order),
         )
+        return res.replace(learned=learned)
 
     # ------------------------------------------------------------------------------------
-    def _leg(
+    def sample_leg(
         self,
         occupancy: OccupancyMap,
-        goals: NDArray[np.float64],
+        start: NDArray[np.float64],
+        goal: NDArray[np.float64],
         a: int,
         b: int,
-        region: NDArray[np.float32],
-        disc_px: float,
+        mask: NDArray[np.bool_],
         widen_px: float,
         rng: np.random.Generator,
     ) -> _Leg:
-        """One leg a -> b: region-guided RRT, then the fallbacks (module docstring)."""
+        """One leg a -> b sampled in ``mask``: region-guided RRT, then the fallback ladder."""
         t0 = time.perf_counter()
-        start, goal = goals[a], goals[b]
-        mask = region >= self.threshold
-        mask |= _discs(occupancy.shape, (start, goal), disc_px)
         samples = tried = 0
         for stage, sampler, budget in self._stages(occupancy, goal, mask, widen_px):
             tried += 1
@@ -346,16 +374,9 @@ class SRegPlanner:
                 # a region sampler with nothing to sample drew uniformly: that is a fallback
                 fallback = stage or ("uniform" if r.fell_back else "")
                 rec = LegRecord(
-                    a,
-                    b,
-                    cost=r.cost,
-                    raw_cost=r.cost,
-                    samples=samples,
-                    sampler=r.sampler,
-                    fallback=fallback,
-                    attempts=tried,
-                    time_s=time.perf_counter() - t0,
-                )
+                    a, b, cost=r.cost, raw_cost=r.cost, samples=samples, sampler=r.sampler,
+                    fallback=fallback, attempts=tried, time_s=time.perf_counter() - t0,
+                )  # fmt: skip
                 return _Leg(r.path, rec, mask)
         path = grid_path(occupancy.occupied, start, goal)
         tried += 1
@@ -365,20 +386,6 @@ class SRegPlanner:
         c = path_length(path)
         rec = LegRecord(a, b, c, c, samples, "grid", "grid", tried, time.perf_counter() - t0)
         return _Leg(path, rec, mask)
-
-    def _refine(
-        self, occupancy: OccupancyMap, path: NDArray[np.float64], region: NDArray[np.bool_]
-    ) -> NDArray[np.float64]:
-        """The shorter of the shortened raw leg and the shortened grid geodesic inside the
-        leg's region (which finds the region's best way around obstacles the raw leg may have
-        passed on the wrong side)."""
-        best = shorten_path(occupancy.occupied, path)
-        alt = _region_geodesic(occupancy.occupied, region, path[0], path[-1])
-        if alt is not None:
-            alt = shorten_path(occupancy.occupied, alt)
-            if path_length(alt) < path_length(best):
-                best = alt
-        return best
 
     def _stages(
         self,
@@ -404,54 +411,152 @@ class SRegPlanner:
         return hybrid_sampler(occupancy, goal, mask, k=self.k, goal_bias=self.goal_bias)
 
 
-def _tour_records(records: dict[tuple[int, int], LegRecord], order: list[int]) -> list[LegRecord]:
-    """The records of the legs of ``order``."""
-    out = []
-    for a, b in itertools.pairwise(order):
-        if (a, b) in records:
-            out.append(records[(a, b)])
-        elif (b, a) in records:
-            out.append(records[(b, a)].reversed())
-    return out
+class SRegFieldPlanner(SRegPlanner):
+    """``sreg`` on a distance-field network (:mod:`sandreg.models.field_pairs`): M network
+    passes instead of M(M-1)/2; the options, stages, legs and repair are ``sreg``'s."""
+
+    name = "sreg-field"
+    model = "field"
 
 
-def _region_geodesic(
-    occupied: NDArray[np.bool_],
-    region: NDArray[np.bool_],
-    start: NDArray[np.float64],
-    goal: NDArray[np.float64],
-) -> NDArray[np.float64] | None:
-    """A grid path from ``start`` to ``goal`` through the free pixels of ``region`` (searched
-    inside the region's bounding box), or None when the region does not connect them."""
-    rows, cols = np.nonzero(region & ~occupied)
-    if len(rows) == 0:
-        return None
-    r0, r1 = int(rows.min()), int(rows.max()) + 1
-    c0, c1 = int(cols.min()), int(cols.max()) + 1
-    offset = np.array([c0, r0], dtype=np.float64)
-    sub = occupied[r0:r1, c0:c1] | ~region[r0:r1, c0:c1]
-    path = grid_path(sub, start - offset, goal - offset)
-    if path is None:
-        return None
-    path = path + offset
-    path[0], path[-1] = start, goal  # exactly, not through the float round trip
-    return path
+class _Legs:
+    """The legs of one plan: made on demand (stages 4 and 5), each once, with their records,
+    the regions they sampled in, and the measured costs that replace the lengths."""
+
+    def __init__(
+        self,
+        planner: SRegPlanner,
+        occupancy: OccupancyMap,
+        pairs: PairIndex,
+        pred: PairPrediction,
+        found: PairLengths,
+        predicted: NDArray[np.float64],
+        rng: np.random.Generator,
+        clock: StageClock,
+    ) -> None:
+        self.planner, self.occupancy, self.pairs = planner, occupancy, pairs
+        self.pred, self.found, self.rng, self.clock = pred, found, rng, clock
+        self.measured = predicted.copy()  # lengths, replaced by measured costs as legs are made
+        self.paths: dict[tuple[int, int], NDArray[np.float64]] = {}
+        self.records: dict[tuple[int, int], LegRecord] = {}
+        self.regions: dict[tuple[int, int], NDArray[np.bool_]] = {}
+        self.samples = 0
+        self.joined = 0
+        # the goal discs drawn on the network's input, in map pixels
+        size = getattr(planner.predictor, "input_size", 256)
+        self.disc_px = GOAL_RADIUS_PX * max(occupancy.shape) / size
+        self.widen = planner.widen_px if planner.widen_px is not None else 0.08 * occupancy.diagonal
+        self._search: RegionPaths | None = None
+
+    def has(self, a: int, b: int) -> bool:
+        return (a, b) in self.records or (b, a) in self.records
+
+    def cost(self, order: list[int]) -> float:
+        return float(sum(self.measured[a, b] for a, b in itertools.pairwise(order)))
+
+    def plan(self, order: list[int]) -> None:
+        """Make every leg of ``order`` not made yet."""
+        for a, b in itertools.pairwise(order):
+            if not self.has(a, b):
+                self._make(a, b)
+
+    def _make(self, a: int, b: int) -> None:
+        p, occ, goals = self.planner, self.occupancy, self.pairs.goals
+        k = self.pairs.of(a, b)
+        region = self.pred.regions[k]
+        if p.connect_regions:
+            with self.clock("connect"):
+                region, fixed = connect_region(
+                    occ.occupied, region, goals[a], goals[b], threshold=p.threshold,
+                    radius=self.disc_px, width=max(2, round(2 * self.disc_px)),
+                )  # fmt: skip
+            self.joined += fixed
+        mask = region >= p.threshold
+        for centre in (goals[a], goals[b]):
+            rs, cs, disc = disc_window(occ.shape, centre, max(self.disc_px, 1.0))
+            mask[rs, cs] |= disc
+        with self.clock("paths"):
+            leg = p.sample_leg(occ, goals[a], goals[b], a, b, mask, self.widen, self.rng)
+        self.samples += leg.record.samples
+        self.regions[(a, b)] = leg.region
+        self.records[(a, b)] = leg.record
+        if not len(leg.path):  # no leg at all: reported by assemble_tour
+            return
+        path = leg.path
+        if p.refine:
+            raw = path.copy()
+            raw[0], raw[-1] = goals[a], goals[b]  # exactly, not through the fixed-point grid
+            with self.clock("refine"):
+                path = self._refine(a, b, k, raw, leg.region)
+            self.records[(a, b)] = dataclasses.replace(
+                leg.record, cost=path_length(path), raw_cost=path_length(raw)
+            )
+        self.paths[(a, b)] = path
+        self.measured[a, b] = self.measured[b, a] = self.records[(a, b)].cost
+
+    def _refine(
+        self, a: int, b: int, k: int, raw: NDArray[np.float64], region: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """The shorter of the shortened raw leg and the real path through the leg's region:
+        the lengths stage's when it measured one, else searched here (once)."""
+        start, goal = self.pairs.goals[a], self.pairs.goals[b]
+        best = shorten_path(self.occupancy.occupied, raw)
+        best[0], best[-1] = start, goal  # exactly, not through the fixed-point round trip
+        if path_length(best) > path_length(raw):  # (only by the round trip: a straight leg)
+            best = raw
+        alt = self.found.paths.get(k)
+        if alt is not None:
+            alt = alt if self.pairs.pairs[k] == (a, b) else alt[::-1].copy()
+        else:
+            if self._search is None:
+                self._search = RegionPaths(self.occupancy.occupied)
+            alt = self._search.path(region, start, goal, exact_heuristic=True)
+        if alt is not None:
+            alt = alt.copy()
+            alt[0], alt[-1] = start, goal
+            if path_length(alt) < path_length(best):
+                best = alt
+        return best
+
+    def tour_records(self, order: list[int]) -> list[LegRecord]:
+        """The records of the legs of ``order``, in its direction."""
+        out = []
+        for a, b in itertools.pairwise(order):
+            if (a, b) in self.records:
+                out.append(self.records[(a, b)])
+            elif (b, a) in self.records:
+                out.append(self.records[(b, a)].reversed())
+        return out
+
+    def tour_regions(self, order: list[int]) -> list[tuple[int, int, NDArray[np.bool_]]]:
+        """The region each leg of ``order`` was sampled in."""
+        keys = [(a, b) if (a, b) in self.regions else (b, a) for a, b in itertools.pairwise(order)]
+        return [(a, b, self.regions[(a, b)]) for a, b in keys if (a, b) in self.regions]
 
 
-def _discs(
-    shape: tuple[int, int], centres: tuple[NDArray[np.float64], ...], radius: float
-) -> NDArray[np.bool_]:
-    """Pixels whose centre lies within ``radius`` (at least one pixel) of a centre."""
-    h, w = shape
-    out = np.zeros(shape, dtype=bool)
-    r = max(radius, 1.0)
-    for c in centres:
-        x, y = float(c[0]), float(c[1])
-        r0, r1 = max(0, math.floor(y - r)), min(h, math.ceil(y + r) + 1)
-        c0, c1 = max(0, math.floor(x - r)), min(w, math.ceil(x + r) + 1)
-        ys, xs = np.mgrid[r0:r1, c0:c1]
-        out[r0:r1, c0:c1] |= np.hypot(xs + 0.5 - x, ys + 0.5 - y) <= r
-    return out
+def _check_numbers(
+    k: float,
+    threshold: float,
+    widen_px: float | None,
+    batch_size: int | None,
+    threads: int | None,
+    fallback_samples: int,
+    repair_rounds: int,
+) -> None:
+    if not 0 <= k <= 1:
+        raise ValueError(f"k must be in [0, 1], got {k}")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold}")
+    if widen_px is not None and not (widen_px > 0 and math.isfinite(widen_px)):
+        raise ValueError(f"widen_px must be a positive number, got {widen_px}")
+    if batch_size is not None and batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    if threads is not None and threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    if fallback_samples < 1:
+        raise ValueError(f"fallback_samples must be >= 1, got {fallback_samples}")
+    if repair_rounds < 0:
+        raise ValueError(f"repair_rounds must be >= 0, got {repair_rounds}")
 
 
 def _dilate(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
@@ -461,89 +566,3 @@ def _dilate(mask: NDArray[np.bool_], radius: float) -> NDArray[np.bool_]:
     if not mask.any():
         return mask
     return ndimage.distance_transform_edt(~mask) <= radius
-
-
-class SRegFieldPlanner(SRegPlanner):
-    """``sreg`` with its pair predictions read off one learned distance field per goal
-    (the distance-field network; :mod:`sandreg.models.field_pairs`): M network passes
-    instead of M(M-1)/2.  The tour, region-guided legs, fallback, refinement and tour repair are
-    ``sreg``'s.
-
-    Args:
-        weights: the field network's ``.onnx`` file (default: the shipped one); it runs in
-            OpenVINO.
-        band_rel, band_px: the geodesic band's slack
-            (:class:`~sandreg.models.field_pairs.FieldPairPredictor`).
-        join_bands: raise a band the fields cut to the slack above its lowest joining
-            level (the predictor's ``join``; default True).
-        batch_size, threads, lengths, predictor and the rest: as :class:`SRegPlanner`'s.
-    """
-
-    name = "sreg-field"
-
-    def __init__(
-        self,
-        weights: str | os.PathLike[str] | None = None,
-        batch_size: int | None = None,
-        threads: int | None = None,
-        lengths: str = "region",
-        band_rel: float = BAND_REL,
-        band_px: float = BAND_PX,
-        join_bands: bool = True,
-        predictor: PairPredictor | None = None,
-        k: float = 0.1,
-        max_samples: int = 2000,
-        step_size: float = 8.0,
-        goal_bias: float = 0.05,
-        threshold: float = 0.5,
-        refine: bool = True,
-        widen_px: float | None = None,
-        fallback_samples: int = 20000,
-        repair_rounds: int = 5,
-        connect_regions: bool = True,
-        tour_method: str = "lkh",
-    ) -> None:
-        if weights is not None and os.path.splitext(os.fspath(weights))[1].lower() != ".onnx":
-            raise ValueError(f"weights must be a field network's .onnx file, got {weights}")
-        if not (band_rel >= 0 and band_px >= 0 and math.isfinite(band_rel + band_px)):
-            raise ValueError(f"band_rel and band_px must be >= 0, got {band_rel}, {band_px}")
-        super().__init__(
-            None,
-            runtime="openvino",
-            batch_size=batch_size,
-            threads=threads,
-            lengths=lengths,
-            predictor=predictor,
-            k=k,
-            max_samples=max_samples,
-            step_size=step_size,
-            goal_bias=goal_bias,
-            threshold=threshold,
-            refine=refine,
-            widen_px=widen_px,
-            fallback_samples=fallback_samples,
-            repair_rounds=repair_rounds,
-            connect_regions=connect_regions,
-            tour_method=tour_method,
-        )
-        self.weights = weights
-        self.band_rel, self.band_px = float(band_rel), float(band_px)
-        self.join_bands = bool(join_bands)
-
-    def load(self) -> float:
-        with self._lock:
-            if self.predictor is not None:
-                return 0.0
-            from sandreg.models.runtime import OpenVinoFieldPredictor
-
-            t0 = time.perf_counter()
-            self.predictor = OpenVinoFieldPredictor(
-                self.weights,
-                batch_size=self.batch_size or 8,
-                threads=self.threads,
-                band_rel=self.band_rel,
-                band_px=self.band_px,
-                lengths=self.lengths,
-                join=self.join_bands,
-            )
-            return time.perf_counter() - t0

@@ -23,7 +23,6 @@ stop the run before or after a commit, never inside one.  The environment variab
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -31,6 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from sandreg._atomic import atomic_path, fsync_dir, fsync_file, signals_deferred
+from sandreg._files import sha256_file
 from sandreg._killpoint import kill_point
 from sandreg.errors import SandregError
 
@@ -59,14 +59,6 @@ def pending_path(out: Path, name: str) -> Path:
     return out / f".{name}.pending"
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def commit(out: Path, writers: dict[str, Callable[[Path], object]], *, epoch: int) -> None:
     """Write every file of ``writers`` (name -> function writing that file's content to the
     path it is given) into ``out`` as one unit (see the module docstring)."""
@@ -78,7 +70,7 @@ def commit(out: Path, writers: dict[str, Callable[[Path], object]], *, epoch: in
             tmp = pending_path(out, name)
             writers[name](tmp)
             fsync_file(tmp)
-            pending[name] = _sha256(tmp)
+            pending[name] = sha256_file(tmp)
             kill_point(f"write-{name}", epoch)
         fsync_dir(out)
         with signals_deferred():
@@ -117,13 +109,13 @@ def recover(out: Path, names: tuple[str, ...] = ORDER) -> int | None:
             for name, digest in files.items():
                 tmp, final = pending_path(out, name), out / name
                 if tmp.is_file():
-                    if _sha256(tmp) != digest:
+                    if sha256_file(tmp) != digest:
                         raise CommitError(
                             f"{tmp} does not match {journal} (checksum mismatch); "
                             "the run folder was damaged"
                         )
                     os.replace(tmp, final)
-                elif not final.is_file() or _sha256(final) != digest:
+                elif not final.is_file() or sha256_file(final) != digest:
                     raise CommitError(
                         f"{final} does not match {journal} (missing or checksum mismatch); "
                         "the run folder was damaged"

@@ -1,38 +1,193 @@
-"""Kernels of :mod:`sandreg.geometry.regions`: the A* of :func:`region_path` over free pixel
-centres (8 neighbours, no corner cutting) with a cost factor for pixels outside a preferred
-mask; grid distances; and the bands' joining levels (:class:`BandLevels`).
+"""Grid search over free pixel centres: the one place of the move rule, the connectivity of
+free pixels, the cost of a move, and the searches built on them.
 
-They are C functions (``src/csrc/grid.c``) called through :mod:`sandreg._native`, which
-releases the GIL for each call.  Arrays are made C-contiguous of the kernels' dtypes (a copy
-only when they are not); the arrays a kernel writes (``out``) must already be so.
+**Moves.** A grid path steps from a free pixel to a free one of its 8 neighbours, a
+diagonal step only where both pixels beside it are free too (no corner cutting); a step
+of length 1 or sqrt 2.  :data:`MOVES` and :func:`moves` state the rule on whole arrays,
+the C kernels (``src/csrc/grid.c``, ``move_ok``) per pixel; the tests hold them equal.
+:func:`moves` with ``neighbours=4`` gives its straight steps alone.
+
+**Connectivity.** A diagonal step's two side pixels join its ends 4-connected, so the
+pixels a grid path joins are the 4-connected components of the free pixels
+(:func:`components`), with either neighbourhood.
+
+**Costs.** A step costs its length times the mean of its two pixels' costs
+(:func:`move_cost`); without costs, its length.
+
+**Searches.** :func:`masked_astar` (costs 1 inside a mask and a penalty outside) and
+:func:`grid_distances` (lengths from one pixel to all) are C kernels called through
+:mod:`sandreg._native`, which releases the GIL for each call.  :func:`shortest_cells`
+is SciPy's Dijkstra on :func:`sparse_graph`, for the callers whose paths have always been
+SciPy's (:func:`sandreg.geometry.paths.grid_path`,
+:func:`sandreg.geometry.regions.connect_region`): among equally cheap grid paths (they
+abound) the two heaps pick different ones, and those paths are part of the planners'
+outputs.  The costs and the lengths are the same.
+
+**Bands.** :func:`band_level`, :func:`pair_band_levels` and :func:`draw_bands` are the
+kernels of :class:`sandreg.geometry.regions.BandLevels`: 4-connected flood fills, the same
+components.
+
+The kernels' arrays are made C-contiguous of their dtypes (a copy only when they are not);
+the arrays a kernel writes (``out``) must already be so.
 """
 
 from __future__ import annotations
 
 import ctypes
-from typing import Any
+import math
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from sandreg import _native
 from sandreg._native import F64, I64, INT, PTR, contiguous, fn, take
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
+
+SQRT2 = math.sqrt(2.0)
+"""The length of a diagonal step (the C kernels' ``SQRT2``, the same double)."""
+
+MOVES: tuple[tuple[int, int, float], ...] = (
+    (0, 1, 1.0),
+    (1, 0, 1.0),
+    (1, 1, SQRT2),
+    (1, -1, SQRT2),
+)
+"""The steps ``(dr, dc, length)`` of a grid path, one of each opposite pair (a step joins
+its two pixels both ways): the first two are the 4-connected ones."""
+
+
+class Move(NamedTuple):
+    """One step ``(dr, dc)`` of ``length``, and the ``(H, W)`` mask ``ok`` of the pixels
+    that may take it (to the pixel ``(r + dr, c + dc)``)."""
+
+    dr: int
+    dc: int
+    length: float
+    ok: NDArray[np.bool_]
+
+
+def moves(free: NDArray[np.bool_], neighbours: int = 8) -> list[Move]:
+    """The steps of :data:`MOVES` (its first two for ``neighbours=4``) with the pixels of
+    the ``(H, W)`` grid ``free`` that may take them: both pixels free and, for a diagonal
+    step, both pixels beside it free."""
+    if neighbours not in (4, 8):
+        raise ValueError(f"neighbours must be 4 or 8, got {neighbours}")
+    free = np.asarray(free, dtype=bool)
+    h, w = free.shape
+    out = []
+    for dr, dc, length in MOVES[: neighbours // 2]:
+        r1, c0, c1 = h - dr, max(0, -dc), w - max(0, dc)
+        ok = np.zeros((h, w), dtype=bool)
+        a = ok[:r1, c0:c1]
+        np.logical_and(free[:r1, c0:c1], free[dr:, c0 + dc : c1 + dc], out=a)
+        if dr and dc:  # no corner cutting
+            a &= free[dr:, c0:c1] & free[:r1, c0 + dc : c1 + dc]
+        out.append(Move(dr, dc, length, ok))
+    return out
+
+
+def components(free: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """``(H, W)`` labels of the components of the free pixels that grid paths join
+    (4-connected; the module docstring says why that is the 8-neighbour rule's too), -1
+    elsewhere."""
+    return _native.free_components(np.ascontiguousarray(~np.asarray(free, dtype=bool)))
+
+
+def cells_at(free: NDArray[np.bool_], point: ArrayLike) -> list[int]:
+    """The free pixels (flat indices) whose closed square holds the point ``(x, y)``, by
+    row then column: the pixel it lies in, or on a pixel edge or corner each free one
+    there.  Empty when there is none (a grid path cannot start there)."""
+    free = np.asarray(free, dtype=bool)
+    h, w = free.shape
+    p = np.asarray(point, dtype=np.float64)
+    x, y = float(p[0]), float(p[1])
+    cols = {math.floor(x)} | ({int(x) - 1} if x == int(x) else set())
+    rows = {math.floor(y)} | ({int(y) - 1} if y == int(y) else set())
+    return [
+        r * w + c
+        for r in sorted(rows)
+        for c in sorted(cols)
+        if 0 <= r < h and 0 <= c < w and free[r, c]
+    ]
+
+
+def move_cost(length: float, cost_u: Any, cost_v: Any) -> Any:
+    """The cost of a step of ``length`` between pixels of costs ``cost_u`` and ``cost_v``
+    (numbers or arrays, in their dtype): the length times their mean, evaluated as
+    :func:`masked_astar` does (``length * 0.5 * (cost_u + cost_v)``)."""
+    return length * 0.5 * (cost_u + cost_v)
+
+
+def sparse_graph(
+    shape: tuple[int, int], steps: Iterable[Move], cost: ArrayLike | None = None
+) -> csr_matrix:
+    """The grid as a SciPy sparse graph of ``H * W`` nodes: an edge from each pixel ``u``
+    that may take a step to ``u + dr * W + dc``, weighted by the step's length, or with
+    ``cost`` (one per pixel, ``(H, W)`` or flat) by :func:`move_cost`.  Each step appears
+    once, so search it undirected (``dijkstra(graph, directed=False)``).
+
+    ``steps`` are :func:`moves`' or a caller's own rule's, in the same form."""
+    from scipy.sparse import coo_matrix
+
+    h, w = shape
+    c = None if cost is None else np.asarray(cost).reshape(-1)
+    src, dst, weights = [], [], []
+    for step in steps:
+        rows, cols = np.nonzero(step.ok)
+        u = rows * w + cols
+        v = u + step.dr * w + step.dc
+        src.append(u)
+        dst.append(v)
+        weights.append(
+            np.full(len(u), step.length) if c is None else move_cost(step.length, c[u], c[v])
+        )
+    n = h * w
+    return coo_matrix(
+        (np.concatenate(weights), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
+    ).tocsr()
+
+
+def shortest_cells(
+    free: NDArray[np.bool_],
+    source: int,
+    target: int,
+    *,
+    neighbours: int = 8,
+    cost: ArrayLike | None = None,
+) -> NDArray[np.int64] | None:
+    """A cheapest grid path from pixel ``source`` to pixel ``target`` (flat indices of
+    ``free`` ``(H, W)``, both ends included), or None when they are not joined: SciPy's
+    Dijkstra on :func:`sparse_graph` of :func:`moves` (``cost`` as there)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    free = np.asarray(free, dtype=bool)
+    n = free.size
+    source, target = _index(source, n, "source"), _index(target, n, "target")
+    graph = sparse_graph(free.shape, moves(free, neighbours), cost)
+    dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
+    if not np.isfinite(dist[target]):
+        return None
+    chain = [target]
+    while chain[-1] != source:
+        chain.append(int(pred[chain[-1]]))
+    return np.array(chain[::-1], dtype=np.int64)
+
+
+# --- the C kernels -------------------------------------------------------------------------
 
 MAX_BUCKETS = 1 << 20
 """Scores of this many steps or more count as +inf in the bands' search: no real distance
 comes near (2^20 half pixels is 500,000 px), and each level costs a bucket's memory."""
 
-_SEEN = 1  # mark bits: seen (in a bucket or searched), searched, a through cell
-_SEARCHED = 2
-_THROUGH = 4
-
 _masked_astar = fn(
     "sr_masked_astar", INT, PTR, PTR, I64, I64, F64, I64, I64, F64, PTR, PTR, PTR, PTR, I64,
     PTR, PTR,
 )  # fmt: skip
-_chain_c = fn("sr_chain", INT, PTR, I64, I64, PTR, PTR)
 _grid_distances = fn("sr_grid_distances", INT, PTR, I64, I64, I64, PTR)
-_bucket_c = fn("sr_bucket", I64, F64, F64)
-_cell_bucket_c = fn("sr_cell_bucket", I64, PTR, PTR, I64, I64, PTR, I64, I64, F64)
 _band_level = fn(
     "sr_band_level", INT, PTR, I64, I64, PTR, PTR, I64, I64, PTR, I64, PTR, I64, PTR, I64,
     PTR, I64, F64, F64, PTR, PTR, I64, PTR,
@@ -135,8 +290,9 @@ def masked_astar(
     """Flat pixel indices of a cheapest 8-connected path ``start`` -> ``goal`` over ``free``
     pixels, or an empty array when there is none.
 
-    A move costs its length (1 or sqrt 2) times the mean of its two pixels' factors: 1 inside
-    ``inside``, ``penalty`` (>= 1) outside.  A diagonal move needs both pixels beside it free.
+    The moves are the module's (a diagonal move needs both pixels beside it free); a move
+    costs :func:`move_cost` of its two pixels' factors: 1 inside ``inside``, ``penalty``
+    (>= 1) outside.
     The heuristic is ``greed`` times the octile distance to ``goal``, or, when ``heuristic``
     is not empty, ``greed`` times ``heuristic[v]``: the free-space grid distance from each
     pixel to ``goal`` (:func:`grid_distances`), which no path that pays factors >= 1 beats,
@@ -173,15 +329,6 @@ def masked_astar(
     return take(ptr, count.value, np.int64, (count.value,))
 
 
-def _chain(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
-    """The pixels from ``start`` to ``goal`` along ``parent`` links."""
-    parent = contiguous(parent, np.int64)
-    ptr, count = PTR(), I64()
-    status = _chain_c(buf(parent), int(start), int(goal), ctypes.byref(ptr), ctypes.byref(count))
-    check(status, "_chain")
-    return take(ptr, count.value, np.int64, (count.value,))
-
-
 def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     """Shortest distances from ``source`` over free pixel centres (8 neighbours, no corner
     cutting, a move costs its length): ``(H * W,)``, inf where unreachable.
@@ -189,7 +336,7 @@ def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     Dijkstra with buckets of width 1 (Dial's algorithm): every move costs at least the
     bucket width, so a pixel settled from bucket ``k`` only ever improves pixels of buckets
     ``k + 1`` and ``k + 2``, and the order within a bucket does not matter: the distances are
-    exact, without a heap's log factor.  The move rule is :func:`masked_astar`'s.
+    exact, without a heap's log factor.  The moves are the module's, as :func:`masked_astar`'s.
     """
     fr = as_grid(free)
     h, w = fr.shape
@@ -197,12 +344,6 @@ def grid_distances(free: np.ndarray, source: int) -> np.ndarray:
     dist = np.empty(h * w, dtype=np.float64)
     check(_grid_distances(buf(fr), h, w, source, buf(dist)), "grid_distances")
     return dist
-
-
-def _bucket(x: float, step: float) -> int:
-    """The bucket of a score: ceil(x / step), at least 0; -2 (never passed) for +inf, NaN
-    and scores of ``MAX_BUCKETS`` steps or more, which no band holds."""
-    return int(_bucket_c(float(x), float(step)))
 
 
 def pair_band_levels(
@@ -354,37 +495,3 @@ def band_level(
     )  # fmt: skip
     check(status, "band_level")
     return float(res.value)
-
-
-def _cell_bucket(
-    fa: np.ndarray,
-    fb: np.ndarray,
-    factor: int,
-    fw: int,
-    mark: np.ndarray,
-    v: int,
-    w: int,
-    step: float,
-) -> int:
-    """Cell ``v``'s bucket (flat float32 fields; ``w`` the grid's width, ``fw`` the
-    fields'): -1 for a through cell (``mark``), else its score's (:func:`_bucket`)."""
-    fa, fb = contiguous(fa, np.float32).reshape(-1), contiguous(fb, np.float32).reshape(-1)
-    mark = contiguous(mark, np.int8).reshape(-1)
-    factor, fw, w = int(factor), int(fw), int(w)
-    v = _index(v, mark.size, "v")
-    if factor < 1 or w < 1:
-        raise ValueError(f"need factor >= 1 and w >= 1, got {factor}, {w}")
-    _index(v if factor == 1 else (v // w // factor) * fw + (v % w) // factor,
-           min(fa.size, fb.size), "the field index")  # fmt: skip
-    return int(_cell_bucket_c(buf(fa), buf(fb), factor, fw, buf(mark), v, w, float(step)))
-
-
-def _into_bucket(heads: np.ndarray, nxt: np.ndarray, v: int, k: int) -> np.ndarray:
-    """Link cell ``v`` into bucket ``k`` (growing ``heads`` when needed); the heads."""
-    if k >= heads.shape[0]:
-        grown = np.full(max(2 * heads.shape[0], k + 1), -1, dtype=np.int64)
-        grown[: heads.shape[0]] = heads
-        heads = grown
-    nxt[v] = heads[k]
-    heads[k] = v
-    return heads
