@@ -22,7 +22,7 @@ LAYERS = [
     {"models"},
     {"planners"},
     {"train", "plotting", "evaluation"},
-    {"bench"},
+    {"bench", "ros"},
     {"cli"},
     {"__init__", "__main__"},
 ]

@@ -241,15 +241,15 @@ static bool chord_meets(const Clip *clip, i64 ux, i64 uy, const i64 *o, i64 k, d
 
 #define ROW5(buf, r) ((buf) + 5 * (r))
 
-/* Append to b->out the corners visible from corner i within octant o (j > i only when
+/* Append to b->out the corners visible from the lattice point (ux, uy) within octant o, as
+ * rows (i, j); i is the corner at (ux, uy), or -1 for a point that is none (j > i only when
  * only_later).  axis_only sweeps only the octant's axis ray; with clip->n > 0 the sweep is
  * clipped to the union of the ellipses: an interval dies once its column chord misses them
  * all, and only corners inside one of them are returned. */
-static bool sweep_octant(const Grid *g, const Tables *tb, const i64 *quad, const i64 *corners,
+static bool sweep_octant(const Grid *g, const Tables *tb, const i64 *quad, i64 ux, i64 uy,
                          i64 i, const i64 *o, bool skip_diagonal, bool axis_only,
                          bool only_later, i64 kmax, const Clip *clip, SweepBuf *b) {
     const i64 h = g->h, w = g->w, s = FIXED_SCALE;
-    const i64 ux = corners[2 * i], uy = corners[2 * i + 1];
     const bool clipped = clip->n > 0;
     if (!reserve_rows(&b->stack, &b->stack_cap, 0, 5)) return false;
     if (!reserve_rows(&b->nxt, &b->nxt_cap, 0, 5)) return false;
@@ -449,7 +449,7 @@ SR_EXPORT i64 sr_corner_edges_sweep(const u8 *occ, i64 h, i64 w, i32 *const *tab
                 continue;
             }
             bool skip_diag = o[0] == 0; /* the second octant of a quadrant skips the diagonal */
-            if (!sweep_octant(&g, &tb, quad, corners, i, o, skip_diag, axis_only, true,
+            if (!sweep_octant(&g, &tb, quad, ux, uy, i, o, skip_diag, axis_only, true,
                               octant_kmax(o, ux, uy, hgt, wid), &clip, &b)) {
                 sweep_buf_free(&b);
                 *out = NULL;
@@ -472,7 +472,7 @@ bool sr_corner_successors(const Grid *g, const Tables *tb, const i64 *corners, c
     for (int oi = 0; oi < 8; oi++) {
         const i64 *o = OCTANTS[oi];
         if ((o[0] + o[2]) * (o[1] + o[3]) * sx * sy > 0) continue;
-        if (!sweep_octant(g, tb, quad, corners, i, o, o[0] == 0, false, false,
+        if (!sweep_octant(g, tb, quad, ux, uy, i, o, o[0] == 0, false, false,
                           octant_kmax(o, ux, uy, hgt, wid), clip, b))
             return false;
     }
@@ -480,3 +480,32 @@ bool sr_corner_successors(const Grid *g, const Tables *tb, const i64 *corners, c
 }
 
 void sr_tables_from(i32 *const *tabs, Tables *tb) { tables_from(tabs, tb); }
+
+bool sr_lattice_successors(const Grid *g, const Tables *tb, const i64 *corners, const i64 *quad,
+                           i64 ux, i64 uy, SweepBuf *b) {
+    const i64 hgt = g->h + 1, wid = g->w + 1;
+    const Clip none = {NULL, NULL, 0};
+    for (int oi = 0; oi < 8; oi++) {
+        const i64 *o = OCTANTS[oi];
+        i64 n0 = b->n_out;
+        /* the second octant of each quadrant skips the diagonal */
+        if (!sweep_octant(g, tb, quad, ux, uy, -1, o, o[0] == 0, false, false,
+                          octant_kmax(o, ux, uy, hgt, wid), &none, b))
+            return false;
+        /* octants 0 and 7, 1 and 2, 3 and 4, 5 and 6 share an axis ray: the later one of
+         * each pair drops what lies on it */
+        if (oi == 2 || oi == 4 || oi == 6 || oi == 7) {
+            i64 m = n0;
+            for (i64 k = n0; k < b->n_out; k++) {
+                i64 j = b->out[2 * k + 1];
+                i64 minor = (corners[2 * j] - ux) * o[2] + (corners[2 * j + 1] - uy) * o[3];
+                if (minor == 0) continue;
+                b->out[2 * m] = b->out[2 * k];
+                b->out[2 * m + 1] = j;
+                m += 1;
+            }
+            b->n_out = m;
+        }
+    }
+    return true;
+}

@@ -36,4 +36,9 @@ void sr_tables_from(i32 *const *tabs, Tables *tb);
 bool sr_corner_successors(const Grid *g, const Tables *tb, const i64 *corners, const i64 *quad,
                           i64 i, const Clip *clip, SweepBuf *b);
 
+/* Every corner that the lattice point (ux, uy) sees (taut at the corner), in all directions:
+ * appended to b->out as (-1, j), each once.  false: no memory. */
+bool sr_lattice_successors(const Grid *g, const Tables *tb, const i64 *corners, const i64 *quad,
+                           i64 ux, i64 uy, SweepBuf *b);
+
 #endif

@@ -7,6 +7,8 @@ extras of the ``sandreg`` distribution::
     pip install "sandreg[learned]"   # ONNX Runtime and OpenVINO: sreg, sreg-field
     pip install "sandreg[train]"     # PyTorch and ONNX: train, export-onnx, .pt weights
     pip install "sandreg[plots]"     # matplotlib: data show/stats, evaluate, bench figures
+    pip install "sandreg[fleet]"     # OR-Tools: several robots (--robots)
+    pip install "sandreg[ros]"       # the ROS 2 node (sandreg ros)
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ EXTRA_OF = {
     "ray": "cluster",
     "ompl": "ompl",
     "rclpy": "ros",
+    "ortools": "fleet",
 }
 """Top-level module -> the extra of ``sandreg`` that installs it."""
 

@@ -281,6 +281,126 @@ def astar(
     return length.value, take(path, n, np.int64, (n,)), expanded.value
 
 
+_lattice_corners = fn("sr_lattice_corners", I64, PTR, I64, I64, PTR, PTR, PTR, I64, I64, PTR)
+_graph_csr = fn("sr_graph_csr", INT, PTR, I64, PTR, I64, PTR, PTR, PTR)
+_ws_new = fn("sr_ws_new", PTR, I64)
+_ws_free = fn("sr_ws_free", None, PTR)
+_graph_search = fn(
+    "sr_graph_search", I64, PTR, PTR, PTR, PTR, PTR, PTR, PTR, I64, PTR, PTR, PTR, PTR, I64, PTR,
+    I64, PTR, PTR, PTR, PTR, PTR,
+)  # fmt: skip
+
+
+def lattice_corners(
+    occ: NDArray[np.bool_],
+    tables: Tables,
+    corners: NDArray[np.int64],
+    quad: NDArray[np.int64],
+    x: int,
+    y: int,
+) -> NDArray[np.int64]:
+    """The corners that the lattice point ``(x, y)`` (integer grid point) sees, taut at the
+    corner, each once: an octant sweep from the point (the edges of :func:`query_edges` over
+    every corner, as a set)."""
+    _g, gp, h, w = grid_arg(occ)
+    c = contiguous(corners, np.int64)
+    q = contiguous(quad, np.int64)
+    out = PTR()
+    n = _lattice_corners(
+        gp, h, w, _tables_arg(tables), c.ctypes.data, q.ctypes.data, int(x), int(y),
+        ctypes.byref(out),
+    )  # fmt: skip
+    if n < 0:
+        raise _nomem("point sweep")
+    return take(out, n, np.int64, (n,))
+
+
+def graph_csr(
+    corners: NDArray[np.int64], edges: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """``(indptr, indices, weights)``: the undirected CSR adjacency of the corners from the
+    ``(E, 2)`` edges, weighted by Euclidean length."""
+    c = contiguous(corners, np.int64)
+    e = contiguous(edges, np.int64).reshape(-1, 2)
+    v = len(c)
+    indptr = np.empty(v + 1, dtype=np.int64)
+    indices = np.empty(2 * len(e), dtype=np.int64)
+    weights = np.empty(2 * len(e), dtype=np.float64)
+    ok = _graph_csr(
+        c.ctypes.data, v, e.ctypes.data, len(e), indptr.ctypes.data, indices.ctypes.data,
+        weights.ctypes.data,
+    )  # fmt: skip
+    if not ok:
+        raise _nomem("graph adjacency")
+    return indptr, indices, weights
+
+
+class SearchWorkspace:
+    """The node arrays of one thread's searches on a graph of ``n`` corners (kept between
+    searches; a search costs what it visits, not the graph's size)."""
+
+    def __init__(self, n: int) -> None:
+        self._ptr = _ws_new(int(n))
+        if not self._ptr:
+            raise _nomem("search workspace")
+
+    def __del__(self) -> None:
+        ptr, self._ptr = getattr(self, "_ptr", None), None
+        if ptr:
+            _ws_free(ptr)
+
+
+def graph_search(
+    ws: SearchWorkspace,
+    csr: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]],
+    corners: NDArray[np.int64],
+    source: tuple[NDArray[np.int64], NDArray[np.float64]],
+    t_ptr: NDArray[np.int64],
+    t_ids: NDArray[np.int64],
+    t_d: NDArray[np.float64],
+    direct: NDArray[np.float64],
+    goal_xy: NDArray[np.float64] | None,
+    max_relax: int,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], list[NDArray[np.int64]], int, bool]:
+    """Shortest paths from a point to ``len(direct)`` target points over the corner graph:
+    A* toward ``goal_xy`` for one target, else Dijkstra.
+
+    The source sees the corners ``source[0]`` at distances ``source[1]``; target ``t`` sees
+    ``t_ids[t_ptr[t]:t_ptr[t + 1]]`` at ``t_d``; ``direct[t]`` is the straight distance when
+    the segment is free (else inf).  Returns the lengths (inf: unreachable), the last corner
+    of each path (-1: straight), each path's corners, the edge relaxations, and whether the
+    search finished within ``max_relax`` relaxations (when not, nothing else is valid).
+    """
+    indptr, indices, weights = csr
+    s_ids, s_d = source
+    nt = len(direct)
+    lengths = np.empty(nt, dtype=np.float64)
+    last = np.empty(nt, dtype=np.int64)
+    path = PTR()
+    path_len = I64()
+    done = INT()
+    gxy = None if goal_xy is None else contiguous(goal_xy, np.float64)
+    relax = _graph_search(
+        ws._ptr, indptr.ctypes.data, indices.ctypes.data, weights.ctypes.data,
+        corners.ctypes.data, s_ids.ctypes.data, s_d.ctypes.data, len(s_ids), t_ptr.ctypes.data,
+        t_ids.ctypes.data, t_d.ctypes.data, direct.ctypes.data, nt,
+        None if gxy is None else gxy.ctypes.data, int(max_relax), lengths.ctypes.data,
+        last.ctypes.data, ctypes.byref(path), ctypes.byref(path_len), ctypes.byref(done),
+    )  # fmt: skip
+    if relax < 0:
+        raise _nomem("graph search")
+    if not done.value:
+        return lengths, last, [], int(relax), False
+    flat = take(path, int(path_len.value), np.int64, (int(path_len.value),))
+    paths = []
+    pos = 0
+    for _ in range(nt):
+        cnt = int(flat[pos])
+        paths.append(flat[pos + 1 : pos + 1 + cnt])
+        pos += cnt + 1
+    return lengths, last, paths, int(relax), True
+
+
 def free_components(occ: NDArray[np.bool_]) -> NDArray[np.int64]:
     """4-connected labels of the free pixels (-1 on obstacles), ``(H, W)`` int64."""
     _g, gp, h, w = grid_arg(occ)

@@ -32,6 +32,9 @@ class GoalError(SandregError):
             coordinates are not finite: they are in the reason).
         reason: what is wrong: the message's text after the goal's location (``"is inside an
             obstacle"``), or the whole message when it names no goal.
+        label: how the message names the point: ``"goal 3"``, or ``"start"`` / ``"end"`` for
+            a route's fixed ends (:func:`sandreg.goals.validate_route`); None when it names
+            no point.
 
     Example::
 
@@ -48,15 +51,17 @@ class GoalError(SandregError):
         index: int | None = None,
         point: tuple[float, float] | None = None,
         reason: str | None = None,
+        label: str | None = None,
     ) -> None:
         super().__init__(message)
         self.index = index
         self.point = point
         self.reason = message if reason is None else reason
+        self.label = label if label is not None else (None if index is None else f"goal {index}")
 
     def __reduce__(self) -> tuple[object, ...]:  # keep the fields across processes
         rebuild = functools.partial(
-            type(self), index=self.index, point=self.point, reason=self.reason
+            type(self), index=self.index, point=self.point, reason=self.reason, label=self.label
         )
         return (rebuild, self.args)
 

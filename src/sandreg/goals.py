@@ -218,3 +218,68 @@ def validate_goals(m: OccupancyMap, goals: ArrayLike, *, min_goals: int = 2) -> 
                 "they lie in different connected components of free space",
             )
     return g
+
+
+def validate_route(
+    m: OccupancyMap,
+    goals: ArrayLike,
+    start: ArrayLike | None = None,
+    end: ArrayLike | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+    """:func:`validate_goals`, and a route's fixed ends checked the same way: each a finite
+    point inside the map, free, in the goals' free component, and not on a goal (the end
+    may be the start).  Returns ``(goals, start, end)``.
+
+    Raises:
+        GoalError: as :func:`validate_goals`, or naming ``start`` or ``end`` (its ``label``)
+            and its coordinates; an ``end`` without a ``start``.
+    """
+    g = validate_goals(m, goals)
+    if end is not None and start is None:
+        raise GoalError("a route's end needs its start (give the start too)")
+    out: list[NDArray[np.float64] | None] = []
+    taken = {tuple(k) for k in to_fixed(g).tolist()}
+    for label, p in (("start", start), ("end", end)):
+        if p is None:
+            out.append(None)
+            continue
+        q = np.asarray(p, dtype=np.float64).reshape(-1)
+        if q.shape != (2,) or not np.all(np.isfinite(q)):
+            raise GoalError(f"the {label} must be a finite point (x, y), got {_show_point(p)}")
+        x, y = float(q[0]), float(q[1])
+        if label == "end" and out[0] is not None and np.array_equal(to_fixed(q), to_fixed(out[0])):
+            out.append(out[0])  # the end is the start: a closed route
+            continue
+
+        def fail(reason: str, label: str = label, x: float = x, y: float = y) -> GoalError:
+            return GoalError(
+                f"the {label} at {_fmt((x, y))} {reason}",
+                point=(x, y),
+                reason=reason,
+                label=label,
+            )
+
+        if not m.contains(q[None])[0]:
+            raise fail(f"is outside the map (x in [0, {m.width}), y in [0, {m.height}))")
+        if not m.point_free(q):
+            raise fail("is inside an obstacle")
+        key = tuple(to_fixed(q).tolist())
+        if key in taken and not (
+            label == "end" and out[0] is not None and np.array_equal(q, out[0])
+        ):
+            raise fail("is on a goal (a route's ends are not goals: give it once)")
+        if m.component_of(q) != m.component_of(g[0]):
+            raise fail(
+                f"is unreachable from goal 0 at {_fmt(g[0])}: "
+                "they lie in different connected components of free space"
+            )
+        taken.add(key)
+        out.append(q)
+    return g, out[0], out[1]
+
+
+def _show_point(p: object) -> str:
+    try:
+        return repr(np.asarray(p).tolist())
+    except Exception:  # pragma: no cover - anything we cannot show
+        return type(p).__name__

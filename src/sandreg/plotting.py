@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import itertools
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +15,9 @@ from numpy.typing import NDArray
 from sandreg._atomic import atomic_path
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import TourResult
+
+if TYPE_CHECKING:
+    from sandreg.planners.fleet import FleetResult
 
 
 def _subplots(*args: Any, **kwargs: Any) -> tuple[Any, Any]:
@@ -56,21 +59,69 @@ def draw_map(ax: Any, occupancy: OccupancyMap) -> None:
     ax.set_yticks([])
 
 
+ROUTE_COLOURS = [(255, 127, 14), (31, 119, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75)]
+"""One colour per robot's route (the first: a single tour's)."""
+
+
 def save_tour_image(
     occupancy: OccupancyMap,
-    result: TourResult,
+    result: TourResult | FleetResult,
     path: str | os.PathLike[str],
     *,
     title: str | None = None,
     max_side: int = 900,
 ) -> None:
-    """Write a PNG of the map, the numbered goals and the closed path (atomically).
+    """Write a PNG of the map, the numbered goals and the path (atomically).
 
     Drawn with Pillow alone (matplotlib's import would be much of a small plan's wait): obstacles
     black, free white, unknown grey; each leg's predicted region tinted under the path; the
-    path orange, legs that needed a fallback dashed magenta; goals red with their numbers.
-    Maps with unknown space are cropped to the known part and the goals.
+    path orange (several robots: a colour per route), legs that needed a fallback dashed
+    magenta; goals red with their numbers; a route's start, end or depot a square marked
+    S, E or D.  Maps with unknown space are cropped to the known part and the goals.
     """
+    from sandreg.planners.fleet import FleetResult
+
+    if isinstance(result, FleetResult):
+        routes = [r for r in result.routes if r is not None]
+        tracks = [
+            (r.path, ROUTE_COLOURS[k % len(ROUTE_COLOURS)], r)
+            for k, r in enumerate(result.routes)
+            if r is not None
+        ]
+        anchors = [("D", result.depot)]
+        regions = [x for r in routes if r.learned is not None for x in r.learned.leg_regions]
+        if title is None:
+            status = f"makespan {result.makespan:.1f} px" if result.success else "FAILED"
+            title = f"{result.planner}: {len(result.routes)} robots, {status}"
+        goals = result.goals
+    else:
+        tracks = [(result.path, ROUTE_COLOURS[0], result)]
+        start, end = result.route_points()
+        closed = result.ends is None or result.ends.closed
+        anchors = [] if start is None else [("S", start)]
+        if end is not None and not closed:
+            anchors.append(("E", end))
+        regions = result.learned.leg_regions if result.learned is not None else []
+        goals = result.goals[: result.n_goals]
+        if title is None:
+            status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
+            name = result.planner + (f" ({result.variant})" if result.variant else "")
+            title = f"{name}: {status}, order {'-'.join(map(str, result.order))}"
+            if result.fallback_legs:
+                title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
+    _draw(occupancy, tracks, goals, anchors, regions, title, path, max_side)
+
+
+def _draw(
+    occupancy: OccupancyMap,
+    tracks: list[tuple[NDArray[np.float64], tuple[int, int, int], TourResult]],
+    goals: NDArray[np.float64],
+    anchors: list[tuple[str, NDArray[np.float64]]],
+    regions: list[tuple[int, int, NDArray[np.bool_]]],
+    title: str,
+    path: str | os.PathLike[str],
+    max_side: int,
+) -> None:
     from PIL import Image, ImageDraw
 
     h, w = occupancy.shape
@@ -80,16 +131,16 @@ def save_tour_image(
         rgb[occupancy.unknown] = 170.0
     palette = [(31, 120, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75)]
     free = occupancy.free
-    leg_regions = result.learned.leg_regions if result.learned is not None else []
-    for k, (_, _, region) in enumerate(leg_regions):
+    for k, (_, _, region) in enumerate(regions):
         mask = np.asarray(region, dtype=bool) & free
         rgb[mask] = 0.7 * rgb[mask] + 0.3 * np.array(palette[k % len(palette)])
+    points = np.vstack([goals, *[q[None] for _, q in anchors]])
     x0, y0, x1, y1 = 0.0, 0.0, float(w), float(h)
     if occupancy.unknown is not None and (~occupancy.unknown).any():
         rows, cols = np.nonzero(~occupancy.unknown)
         pad = 0.02 * max(h, w)
-        xs = np.concatenate([cols, cols + 1, result.goals[:, 0]])
-        ys = np.concatenate([rows, rows + 1, result.goals[:, 1]])
+        xs = np.concatenate([cols, cols + 1, points[:, 0]])
+        ys = np.concatenate([rows, rows + 1, points[:, 1]])
         x0, y0 = max(0.0, xs.min() - pad), max(0.0, ys.min() - pad)
         x1, y1 = min(float(w), xs.max() + pad), min(float(h), ys.max() + pad)
     c0, r0, c1, r1 = int(x0), int(y0), int(np.ceil(x1)), int(np.ceil(y1))
@@ -105,37 +156,41 @@ def save_tour_image(
         return [((x - c0) * scale, (y - r0) * scale + band) for x, y in points]
 
     lw = max(2, round(scale * 0.8))
-    if len(result.path):
-        draw.line(px(result.path), fill=(255, 127, 14), width=lw, joint="curve")
-    flagged = {(r.start, r.end) for r in result.fallback_legs}
-    for (a, b), leg in zip(itertools.pairwise(result.order), result.legs, strict=False):
-        if (a, b) in flagged and len(leg) > 1:
-            pts = px(leg)
-            for p, q in itertools.pairwise(pts):  # dashed: every other piece of 6 px
-                n = max(1, int(np.hypot(q[0] - p[0], q[1] - p[1]) // 6))
-                for k in range(0, n, 2):
-                    t0, t1 = k / n, min(1.0, (k + 1) / n)
-                    draw.line(
-                        [
-                            (p[0] + (q[0] - p[0]) * t0, p[1] + (q[1] - p[1]) * t0),
-                            (p[0] + (q[0] - p[0]) * t1, p[1] + (q[1] - p[1]) * t1),
-                        ],
-                        fill=(255, 0, 255),
-                        width=lw + 1,
-                    )
+    for line, colour, result in tracks:
+        if len(line):
+            draw.line(px(line), fill=colour, width=lw, joint="curve")
+        flagged = {(r.start, r.end) for r in result.fallback_legs}
+        for (a, b), leg in zip(itertools.pairwise(result.order), result.legs, strict=False):
+            if (a, b) in flagged and len(leg) > 1:
+                _dashed(draw, px(leg), lw + 1)
     rad = max(4.0, 2.5 * scale)
-    for k, (x, y) in enumerate(px(result.goals)):
+    for k, (x, y) in enumerate(px(goals)):
         draw.ellipse([x - rad, y - rad, x + rad, y + rad], fill=(214, 39, 40), outline="white")
         draw.text((x + rad + 1, y - rad - 2), str(k), fill=(31, 119, 180))
-    if title is None:
-        status = f"cost {result.cost:.1f} px" if result.success else "FAILED"
-        name = result.planner + (f" ({result.variant})" if result.variant else "")
-        title = f"{name}: {status}, order {'-'.join(map(str, result.order))}"
-        if result.fallback_legs:
-            title += f"; {len(result.fallback_legs)} fallback legs (dashed)"
+    for label, q in anchors:
+        (x, y) = px(q[None])[0]
+        r = rad * 1.3
+        draw.rectangle([x - r, y - r, x + r, y + r], fill=(0, 0, 0), outline="white")
+        draw.text((x - r / 2, y - r), label, fill="white")
     draw.text((4, 3), title, fill="black")
     with atomic_path(path, suffix=".png") as tmp:
         canvas.save(tmp, format="PNG")
+
+
+def _dashed(draw: Any, pts: list[tuple[float, float]], width: int) -> None:
+    """A dashed magenta polyline: every other piece of 6 px."""
+    for p, q in itertools.pairwise(pts):
+        n = max(1, int(np.hypot(q[0] - p[0], q[1] - p[1]) // 6))
+        for k in range(0, n, 2):
+            t0, t1 = k / n, min(1.0, (k + 1) / n)
+            draw.line(
+                [
+                    (p[0] + (q[0] - p[0]) * t0, p[1] + (q[1] - p[1]) * t0),
+                    (p[0] + (q[0] - p[0]) * t1, p[1] + (q[1] - p[1]) * t1),
+                ],
+                fill=(255, 0, 255),
+                width=width,
+            )
 
 
 def save_sample_grid(

@@ -173,7 +173,7 @@ def test_plan_default_is_sreg_end_to_end(tmp_path) -> None:
     r = sandreg("plan", "--scenario", "complex", "--json", str(out_json), "--image", str(out_png))
     assert r.returncode == 0, r.stderr
     doc = json.loads(out_json.read_text())
-    assert doc["schema"] == "sandreg.tour/2"
+    assert doc["schema"] == "sandreg.tour/3"
     assert doc["planner"] == "sreg" and doc["variant"] == "refined" and doc["success"]
     sc = load_scenario("complex")
     path = np.array(doc["path"])
@@ -443,3 +443,49 @@ def test_oracle_time_limit_fails_with_a_message_and_never_answers_inexactly(tmp_
     assert doc["success"] is False and doc["path"] == []
     r = sandreg(*args, "--time-limit", "60")  # the same map with time to spare
     assert r.returncode == 0, r.stderr
+
+
+def test_a_route_with_fixed_ends_in_world_units_on_a_ros_map(tmp_path) -> None:
+    """--start/--end in metres (--goals-frame world): the JSON's route fields, world views
+    and a path from the start to the end through every goal; the terminal says so."""
+    repo = Path(__file__).resolve().parents[2]
+    out = tmp_path / "r.json"
+    r = sandreg(
+        *("plan", "--map", repo / "examples" / "office.yaml", "--goals-file"),
+        *(repo / "examples" / "office-goals.csv", "--goals-frame", "world", "--planner"),
+        *("oracle", "--start", "0.5,-0.3", "--end", "5.6,2.4", "--json", out),
+        *("--image", tmp_path / "r.png"),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "sandreg.tour/3" and doc["closed"] is False
+    n = len(doc["goals"])
+    assert doc["order"][0] == n and doc["order"][-1] == n + 1
+    np.testing.assert_allclose(doc["start_world"], [0.5, -0.3], atol=1e-9)
+    np.testing.assert_allclose(doc["end_world"], [5.6, 2.4], atol=1e-9)
+    np.testing.assert_allclose(doc["path_world"][0], [0.5, -0.3], atol=1e-6)
+    np.testing.assert_allclose(doc["path_world"][-1], [5.6, 2.4], atol=1e-6)
+    assert sorted(doc["order"][1:-1]) == list(range(n))
+    assert f"route    from {n} " in r.stdout and f"ending at {n + 1}" in r.stdout
+    assert (tmp_path / "r.png").stat().st_size > 5_000
+
+
+def test_three_robots_from_a_depot_write_their_routes(tmp_path) -> None:
+    pytest.importorskip("ortools")
+    out = tmp_path / "f.json"
+    r = sandreg(
+        *("plan", "--scenario", "complex", "--planner", "oracle", "--start", "20.5,20.5"),
+        *("--robots", "3", "--json", out, "--image", tmp_path / "f.png"),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert doc["robots"] == 3 and doc["objective"] == "makespan" and doc["success"]
+    visits = sorted(g for route in doc["routes"] for g in route["visits"])
+    assert visits == list(range(len(doc["goals"])))
+    costs = [route["cost"] for route in doc["routes"]]
+    assert doc["makespan"] == pytest.approx(max(costs))
+    assert doc["total_cost"] == pytest.approx(sum(costs))
+    for route in doc["routes"]:
+        assert route["path"][0] == route["path"][-1] == [20.5, 20.5]
+    assert "makespan" in r.stdout and r.stdout.count("robot ") == 3
+    assert (tmp_path / "f.png").stat().st_size > 10_000

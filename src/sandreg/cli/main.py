@@ -24,6 +24,7 @@ COMMANDS = {
     "bench": "sandreg.cli.bench",
     "export-onnx": "sandreg.cli.export_onnx",
     "scenarios": "sandreg.cli.scenarios",
+    "ros": "sandreg.cli.ros",
 }
 
 EXIT_USAGE = 2
@@ -55,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # options whose value may start with "-" (negative coordinates), which argparse would
 # otherwise take for an option: "--goals -1,2" is passed on as "--goals=-1,2"
-_VALUE_OPTIONS = ("--goals",)
+_VALUE_OPTIONS = ("--goals", "--start", "--end")
 
 
 def _join_negative_values(argv: Sequence[str]) -> list[str]:

@@ -19,12 +19,13 @@ from sandreg.errors import OptionError
 from sandreg.geometry.segments import path_length
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.registry import Registry
+from sandreg.tsp.solvers import RouteEnds
 
 DEFAULT_PLANNER = "sreg"
 """The planner of :func:`sandreg.plan_tour` and ``sandreg plan`` when none is named."""
 
 TIMING_STAGES = ("distances", "tour", "paths")
-SCHEMA = "sandreg.tour/2"
+SCHEMA = "sandreg.tour/3"
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,9 @@ class TourResult:
             without them (it avoids missing pairs where it can; see ``missing_pairs``).
         leg_records: one :class:`LegRecord` per leg of ``order`` that the planner built.
         variant: the planner's variant (for example ``"refined"`` or ``"raw"``), or "".
+        ends: a route's fixed ends (:class:`~sandreg.tsp.RouteEnds`, indices into ``goals``,
+            whose last one or two rows are then the start and the end), else None: a closed
+            tour through the goals.
         learned: what a learned planner predicted and used (:class:`LearnedInfo`), else None.
         forest: a space-filling forest's trees (:class:`Forest`), else None.
     """
@@ -154,11 +158,27 @@ class TourResult:
     complete_weights: bool = True
     leg_records: list[LegRecord] = field(default_factory=list)
     variant: str = ""
+    ends: RouteEnds | None = None
     learned: LearnedInfo | None = field(default=None, repr=False)
     forest: Forest | None = field(default=None, repr=False)
 
     def replace(self, **changes: Any) -> TourResult:
         return dataclasses.replace(self, **changes)
+
+    @property
+    def n_goals(self) -> int:
+        """How many of ``goals`` are goals (the rest: the route's start and end)."""
+        return len(self.goals) if self.ends is None else int(self.ends.start)
+
+    def route_points(self) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """The route's start and end points (the end is the start for a closed route; None
+        for an open route's free end); ``(None, None)`` for a tour."""
+        if self.ends is None:
+            return None, None
+        start = self.goals[self.ends.start]
+        if self.ends.closed:
+            return start, start
+        return start, None if self.ends.end is None else self.goals[self.ends.end]
 
     @property
     def fallback_legs(self) -> list[LegRecord]:
@@ -174,7 +194,8 @@ class TourResult:
             "seed": self.seed,
             "success": bool(self.success),
             "complete_weights": bool(self.complete_weights),
-            "goals": self.goals.tolist(),
+            "goals": self.goals[: self.n_goals].tolist(),
+            **self._route_fields(),
             "order": [int(v) for v in self.order],
             "path": self.path.tolist(),
             "cost": _finite_or_none(self.cost),
@@ -187,6 +208,15 @@ class TourResult:
             "leg_records": [r.to_dict() for r in self.leg_records],
         }
 
+    def _route_fields(self) -> dict[str, Any]:
+        start, end = self.route_points()
+        return {
+            "start": None if start is None else start.tolist(),
+            "end": None if end is None else end.tolist(),
+            "closed": self.ends is None or self.ends.closed,
+            "stops": self.goals.tolist(),
+        }
+
 
 @runtime_checkable
 class MultiGoalPlanner(Protocol):
@@ -195,8 +225,16 @@ class MultiGoalPlanner(Protocol):
     name: str
 
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
-    ) -> TourResult: ...
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
+    ) -> TourResult:
+        """A closed tour through ``goals`` or, with ``route``, a route through them with
+        fixed ends (indices into ``goals``; :func:`sandreg.tsp.solve_route`)."""
+        ...
 
 
 PlannerFactory = Callable[..., MultiGoalPlanner]

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import LegRecord, TourResult, assemble_tour, register_planner
 from sandreg.planners.rrt import Budget, PlanResult, RRTStar
-from sandreg.tsp import solve_tour
+from sandreg.tsp import RouteEnds, solve_route
 from sandreg.tsp.solvers import TOUR_METHODS
 
 
@@ -62,7 +62,12 @@ class AllPairsRRTStar(_RRTStarBaseline):
     name = "all-pairs-rrt-star"
 
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
     ) -> TourResult:
         m = len(goals)
         t0 = time.perf_counter()
@@ -79,7 +84,7 @@ class AllPairsRRTStar(_RRTStarBaseline):
                 weights[i, j] = weights[j, i] = r.cost
                 legs[(i, j)] = r.path
         t1 = time.perf_counter()
-        tour = solve_tour(weights, self.tour_method)
+        tour = solve_route(weights, self.tour_method, route)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
         return assemble_tour(
@@ -94,12 +99,17 @@ class EuclideanRRTStar(_RRTStarBaseline):
     name = "euclidean-rrt-star"
 
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
     ) -> TourResult:
         t0 = time.perf_counter()
         weights = np.hypot(*(goals[:, None] - goals[None]).transpose(2, 0, 1))
         t1 = time.perf_counter()
-        tour = solve_tour(weights, self.tour_method)
+        tour = solve_route(weights, self.tour_method, route)
         t2 = time.perf_counter()
         legs: dict[tuple[int, int], NDArray[np.float64]] = {}
         records: dict[tuple[int, int], LegRecord] = {}

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from sandreg.geometry.oracle import OracleTimeLimit
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import TourResult, assemble_tour, failed_result, register_planner
-from sandreg.tsp import solve_tour
+from sandreg.tsp import RouteEnds, solve_route
 from sandreg.tsp.solvers import TOUR_METHODS
 
 _PROGRESS = logging.getLogger("sandreg.progress")
@@ -41,7 +41,12 @@ class OraclePlanner:
         self.time_limit_s = time_limit_s
 
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
     ) -> TourResult:
         del rng  # deterministic
         t0 = time.perf_counter()
@@ -70,7 +75,7 @@ class OraclePlanner:
                 "unreachable goal pairs",
                 missing_pairs=missing,
             )
-        tour = solve_tour(weights, self.tour_method)
+        tour = solve_route(weights, self.tour_method, route)
         t2 = time.perf_counter()
         legs = {(a, b): sp.path(a, b) for a, b in itertools.pairwise(tour.order)}
         t3 = time.perf_counter()

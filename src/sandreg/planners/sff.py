@@ -30,7 +30,7 @@ from sandreg.geometry.segments import FIXED_SCALE
 from sandreg.maps.occupancy import OccupancyMap
 from sandreg.planners.base import Forest, TourResult, assemble_tour, register_planner, stitch
 from sandreg.planners.rrt import MAX_SAMPLES, _buf
-from sandreg.tsp import solve_tour
+from sandreg.tsp import RouteEnds, solve_route
 from sandreg.tsp.solvers import TOUR_METHODS
 
 _c_sff_grow = fn(
@@ -155,13 +155,18 @@ class SpaceFillingForest:
         self.tour_method = tour_method
 
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
     ) -> TourResult:
         t0 = time.perf_counter()
         grown = self._grow(occupancy, goals, rng)
         weights, legs = _routes(grown)  # inf where no route through the forest exists
         t1 = time.perf_counter()
-        tour = solve_tour(weights, self.tour_method)
+        tour = solve_route(weights, self.tour_method, route)
         t2 = time.perf_counter()
         timings = {"distances": t1 - t0, "tour": t2 - t1, "paths": 0.0}
         m = len(goals)

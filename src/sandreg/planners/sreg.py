@@ -62,7 +62,7 @@ from sandreg.planners.lengths import LENGTHS, PairLengths, length_strategy
 from sandreg.planners.rrt import RRT, Budget, PlanResult
 from sandreg.planners.sampling import GoalBiasedSampler, Sampler, UniformSampler, hybrid_sampler
 from sandreg.prediction import PairPrediction, PairPredictor
-from sandreg.tsp import solve_tour
+from sandreg.tsp import RouteEnds, solve_route
 from sandreg.tsp.solvers import TOUR_METHODS, Tour
 
 
@@ -255,7 +255,12 @@ class SRegPlanner:
 
     # ------------------------------------------------------------------------------------
     def plan(
-        self, occupancy: OccupancyMap, goals: NDArray[np.float64], *, rng: np.random.Generator
+        self,
+        occupancy: OccupancyMap,
+        goals: NDArray[np.float64],
+        *,
+        rng: np.random.Generator,
+        route: RouteEnds | None = None,
     ) -> TourResult:
         load_s = self.load()
         assert self.predictor is not None
@@ -267,16 +272,21 @@ class SRegPlanner:
             found = self.lengths.lengths(occupancy, points, pred)
         predicted = pairs.matrix(found.lengths)
         with clock("tour"):  # stage 3
-            tour = solve_tour(predicted, self.tour_method)
+            tour = solve_route(predicted, self.tour_method, route)
         legs = _Legs(self, occupancy, pairs, pred, found, predicted, rng, clock)
         legs.plan(tour.order)  # stages 4 and 5
         solved_on = predicted
         if self.refine:  # stage 6
-            tour, solved_on = self._repair(tour, predicted, legs, clock)
+            tour, solved_on = self._repair(tour, predicted, legs, clock, route)
         return self._result(pairs, pred, found, predicted, solved_on, tour, legs, clock, load_s)
 
     def _repair(
-        self, tour: Tour, predicted: NDArray[np.float64], legs: _Legs, clock: StageClock
+        self,
+        tour: Tour,
+        predicted: NDArray[np.float64],
+        legs: _Legs,
+        clock: StageClock,
+        route: RouteEnds | None,
     ) -> tuple[Tour, NDArray[np.float64]]:
         """Tour repair: the tour's legs now carry measured costs; re-solve, plan the legs a
         new tour needs, keep the cheapest fully planned tour."""
@@ -284,7 +294,7 @@ class SRegPlanner:
         for _ in range(self.repair_rounds):
             with clock("tour"):
                 matrix = legs.measured.copy()
-                candidate = solve_tour(matrix, self.tour_method)
+                candidate = solve_route(matrix, self.tour_method, route)
             fresh = any(not legs.has(a, b) for a, b in itertools.pairwise(candidate.order))
             legs.plan(candidate.order)
             if legs.cost(candidate.order) < legs.cost(tour.order) - 1e-9:

@@ -190,3 +190,134 @@ def solve_tour(weights: ArrayLike, method: str = "lkh") -> Tour:
     return Tour(
         order=order, cost=float(sum(w[a, b] for a, b in itertools.pairwise(order))), method=method
     )
+
+
+@dataclass(frozen=True)
+class RouteEnds:
+    """Where a route over the nodes of a weight matrix begins and ends.
+
+    Attributes:
+        start: the node it starts at.
+        end: the node it ends at (it may be ``start``); None: any node (an open route).
+        closed: return to ``start`` (a depot tour; ``end`` must then be None or ``start``).
+    """
+
+    start: int
+    end: int | None = None
+    closed: bool = True
+
+    def __post_init__(self) -> None:
+        if self.closed and self.end not in (None, self.start):
+            raise ValueError("a closed route ends where it starts")
+
+
+def solve_route(weights: ArrayLike, method: str = "lkh", ends: RouteEnds | None = None) -> Tour:
+    """The shortest route through every node with fixed ends, by ``method``.
+
+    Without ``ends``: :func:`solve_tour`.  A closed route (a depot tour) is the closed tour
+    read from ``ends.start``.  An open route from ``start`` to ``end`` (or to any node) is
+    solved as a closed tour over one more node ``d``, joined by zero-cost edges to
+    ``start`` and ``end`` (to ``start`` only, and by equal-cost edges to every other node,
+    when the end is free), which every tour passes through between them: the usual
+    fixed-node transformation.  ``exact`` solves fixed ends directly (Held-Karp over paths),
+    so it stays optimal.
+
+    Returns:
+        A :class:`Tour` whose ``order`` starts at ``ends.start``; it ends there when closed,
+        else at ``ends.end`` (or wherever the shortest route ends); ``cost`` is the route's
+        (no return leg for an open route).
+    """
+    if ends is None:
+        return solve_tour(weights, method)
+    solver = TOUR_METHODS.get(method)
+    w = _prepare(weights)
+    m = len(w)
+    s, e = ends.start, ends.end
+    for v in (s, e):
+        if v is not None and not 0 <= v < m:
+            raise ValueError(f"route end {v} is not a node of the {m} x {m} matrix")
+    if ends.closed or e == s:
+        order = _canonical(solver(w))
+        cyc = order[:-1]
+        k = cyc.index(s)
+        order = [*cyc[k:], *cyc[:k], s]
+    elif method == "exact":
+        order = _exact_path(w, s, e)
+    else:
+        order = _open_by_dummy(solver, w, s, e)
+    if sorted(set(order)) != list(range(m)):  # pragma: no cover - solver contract
+        raise RuntimeError(f"route solver {method!r} returned an invalid route {order}")
+    cost = float(sum(w[a, b] for a, b in itertools.pairwise(order)))
+    return Tour(order=order, cost=cost, method=method)
+
+
+def _open_by_dummy(solver: TourSolver, w: NDArray[np.float64], s: int, e: int | None) -> list[int]:
+    """An open route from ``s`` (to ``e``, or anywhere) through a dummy node (module doc)."""
+    m = len(w)
+    big = np.full((m + 1, m + 1), np.inf)
+    big[:m, :m] = w
+    d = m
+    big[d, d] = 0.0
+    if e is not None:
+        big[d, s] = big[s, d] = big[d, e] = big[e, d] = 0.0
+    else:
+        # every tour leaves d by one edge to s (free) and one to its last node: the latter
+        # costs the same for every node, and a tour avoiding s at d would pay it twice
+        finite = w[np.isfinite(w)]
+        level = float(finite.sum()) + 1.0 if len(finite) else 1.0
+        big[d, :m] = big[:m, d] = level
+        big[d, s] = big[s, d] = 0.0
+    cyc = _canonical(solver(big))[:-1]
+    k = cyc.index(d)
+    cyc = cyc[k + 1 :] + cyc[:k]  # the route, d removed, one of its two directions
+    if cyc[0] != s:
+        cyc = cyc[::-1]
+    if cyc[0] != s or (e is not None and cyc[-1] != e):  # d did not sit between the ends
+        raise ValueError("no route joins the fixed ends through every node")
+    return cyc
+
+
+def _exact_path(w: NDArray[np.float64], s: int, e: int | None) -> list[int]:
+    """Held-Karp over Hamiltonian paths from ``s`` (to ``e``, or to any node)."""
+    m = len(w)
+    if m > MAX_EXACT_GOALS + 1:
+        raise OptionError(
+            f"tour method 'exact' handles at most {MAX_EXACT_GOALS} goals, got {m} "
+            "(use lkh or fast-tsp)"
+        )
+    others = [v for v in range(m) if v != s]
+    n = len(others)
+    big = np.where(np.isfinite(w), w, 1e18)
+    full = 1 << n
+    cost = np.full((full, n), np.inf)
+    parent = np.full((full, n), -1, dtype=np.int64)
+    idx = np.array(others)
+    for j in range(n):
+        cost[1 << j, j] = big[s, others[j]]
+    masks = np.arange(full)
+    popcount = np.array([bin(x).count("1") for x in range(full)])
+    sub = big[np.ix_(idx, idx)]
+    for size in range(2, n + 1):
+        subset = masks[popcount == size]
+        for j in range(n):
+            has_j = subset[(subset >> j) & 1 == 1]
+            prev = has_j ^ (1 << j)
+            cand = cost[prev] + sub[:, j][None, :]
+            cand[:, j] = np.inf
+            best = np.argmin(cand, axis=1)
+            cost[has_j, j] = cand[np.arange(len(has_j)), best]
+            parent[has_j, j] = best
+    if n == 0:
+        return [s]
+    if e is not None:
+        j = others.index(e)
+    else:
+        j = int(np.argmin(cost[full - 1]))
+    order = []
+    mask = full - 1
+    while j >= 0:
+        order.append(others[j])
+        pj = int(parent[mask, j])
+        mask ^= 1 << j
+        j = pj
+    return [s, *order[::-1]]
